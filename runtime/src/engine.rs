@@ -1,0 +1,418 @@
+//! [`Engine`]: one camera frame in, dense depth and camera ego-motion out.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::Isometry3;
+
+use crate::contract::ModelMetadata;
+use crate::error::{EngineError, FrameError, GraphKind};
+use crate::frame::{Frame, Intrinsics};
+use crate::model::{GraphRunner, LoadedGraph, ModelSource};
+use crate::pose::{isometry_from_vec6, Trajectory};
+use crate::preprocess;
+use crate::worker::{worker_cores, Job, Worker};
+
+/// How to build an [`Engine`].
+#[derive(Debug, Clone)]
+pub struct EngineConfig {
+    /// The depth graph (`rgb`, `sparse` → `depth`).
+    pub depth_model: ModelSource,
+    /// The pose graph (`frames` → `pose`).
+    pub pose_model: ModelSource,
+    /// Pin the depth worker to the first core and the pose worker to the second.
+    pub pin_workers: bool,
+    /// A gap between frames longer than this drops the previous frame (no pose across a
+    /// camera outage); `None` never does.
+    pub max_frame_gap_us: Option<u64>,
+    /// Refuse frames with no valid depth sample ([`FrameError::NoValidDepth`]). When
+    /// false, such frames run on RGB alone and carry [`FrameFlags::NO_VALID_DEPTH`].
+    pub require_valid_depth: bool,
+    /// Pose of the first camera in the world (`T_world←first`); identity by default.
+    pub world_from_first: Isometry3<f64>,
+}
+
+impl EngineConfig {
+    /// Defaults: pinned workers, a 1 s gap limit, valid depth required, world = first camera.
+    pub fn new(depth_model: ModelSource, pose_model: ModelSource) -> Self {
+        Self {
+            depth_model,
+            pose_model,
+            pin_workers: true,
+            max_frame_gap_us: Some(1_000_000),
+            require_valid_depth: true,
+            world_from_first: Isometry3::identity(),
+        }
+    }
+}
+
+/// Where [`Engine::process`] writes depth (metres, row-major). The caller owns the memory.
+#[derive(Debug)]
+pub struct DepthOut<'a> {
+    /// Depth at model resolution: exactly `W·H` values (see [`Engine::depth_size`]).
+    pub model_res: &'a mut [f32],
+    /// Optionally, depth resampled to the frame's resolution: exactly `width·height` values.
+    pub sensor_res: Option<&'a mut [f32]>,
+}
+
+/// Facts about a processed frame, as bits (stable values: the C ABI exposes them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FrameFlags(pub u32);
+
+impl FrameFlags {
+    /// No previous frame (first frame, after a reset or a drop): relative pose is identity.
+    pub const NO_PREVIOUS_FRAME: u32 = 1 << 0;
+    /// The previous frame was dropped because of a time gap above `max_frame_gap_us`.
+    pub const TIME_GAP: u32 = 1 << 1;
+    /// Some depth samples were NaN, ±inf or negative and were treated as missing.
+    pub const REJECTED_DEPTH: u32 = 1 << 2;
+    /// No valid depth sample: depth comes from RGB alone (only when allowed by config).
+    pub const NO_VALID_DEPTH: u32 = 1 << 3;
+
+    /// Whether `bit` is set.
+    pub fn contains(self, bit: u32) -> bool {
+        self.0 & bit == bit
+    }
+}
+
+/// Wall time of each stage of one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StageTimings {
+    /// Checks, resampling and normalisation of both graphs' inputs (calling thread).
+    pub preprocess: Duration,
+    /// Depth graph run (depth worker).
+    pub depth_graph: Duration,
+    /// Pose graph run (pose worker); zero when there was no previous frame.
+    pub pose_graph: Duration,
+    /// Copy of depth out, resampling to sensor resolution, pose chaining.
+    pub postprocess: Duration,
+    /// Whole call.
+    pub total: Duration,
+}
+
+/// What [`Engine::process`] returns besides the depth in [`DepthOut`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameResult {
+    /// Frames accepted since the engine was built or reset, this one included (1-based).
+    pub seq: u64,
+    /// The frame's capture time, µs.
+    pub timestamp_us: u64,
+    /// `T_prev←cur`: maps points from this camera frame into the previous one.
+    pub prev_from_current: Isometry3<f64>,
+    /// `T_world←cur`: this camera's pose in the world.
+    pub world_from_current: Isometry3<f64>,
+    /// The pose graph's raw `[tx,ty,tz,rx,ry,rz]` (zeros without a previous frame).
+    pub pose_vec6: [f32; 6],
+    /// See [`FrameFlags`].
+    pub flags: FrameFlags,
+    /// Per-stage wall time.
+    pub timings: StageTimings,
+    /// Valid depth samples in the input, at sensor resolution.
+    pub valid_depth_px: u32,
+    /// Samples rejected as NaN, ±inf or negative (treated as missing).
+    pub rejected_depth_px: u32,
+    /// Non-zero pixels of the sparse input at model resolution.
+    pub model_valid_depth_px: u32,
+    /// The frame's intrinsics scaled to the depth output's resolution.
+    pub model_intrinsics: Intrinsics,
+}
+
+/// A graph runner is the job its worker runs.
+struct GraphJob(GraphRunner);
+
+impl Job for GraphJob {
+    fn run(&mut self) -> Result<(), EngineError> {
+        self.0.run()
+    }
+}
+
+/// The DFineNet inference engine: owns both graphs, their workers, every buffer, and the
+/// trajectory. Build once at init; [`Engine::process`] then allocates nothing in our code
+/// (tract's own per-op allocations are measured in the README).
+pub struct Engine {
+    metadata: ModelMetadata,
+    depth: Worker<GraphJob>,
+    pose: Worker<GraphJob>,
+    /// Normalised current / previous image at pose resolution, CHW.
+    pose_current: Vec<f32>,
+    pose_previous: Vec<f32>,
+    has_previous: bool,
+    last_timestamp_us: Option<u64>,
+    trajectory: Trajectory,
+    seq: u64,
+    poisoned: bool,
+    max_frame_gap_us: Option<u64>,
+    require_valid_depth: bool,
+}
+
+impl std::fmt::Debug for Engine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Engine")
+            .field("depth_size", &self.metadata.depth_size)
+            .field("pose_size", &self.metadata.pose_size)
+            .field("seq", &self.seq)
+            .field("poisoned", &self.poisoned)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Engine {
+    /// Loads and checks both graphs, then creates every buffer and both worker threads.
+    ///
+    /// # Errors
+    /// [`EngineError::Model`] naming what is wrong with a model (unreadable, corrupt,
+    /// breaking the contract, or the two graphs disagreeing); [`EngineError::Spawn`].
+    pub fn new(config: EngineConfig) -> Result<Self, EngineError> {
+        let depth_graph = LoadedGraph::load(GraphKind::Depth, &config.depth_model)?;
+        let pose_graph = LoadedGraph::load(GraphKind::Pose, &config.pose_model)?;
+        depth_graph.metadata.check_pair(&pose_graph.metadata)?;
+        if pose_graph.pruned_optional_output {
+            log::info!("pose graph: 'mask' output pruned (training-only)");
+        }
+        let depth_runner = GraphRunner::new(GraphKind::Depth, &depth_graph)?;
+        let pose_runner = GraphRunner::new(GraphKind::Pose, &pose_graph)?;
+        let [depth_core, pose_core] = if config.pin_workers { worker_cores() } else { [None, None] };
+        let depth = Worker::spawn(GraphKind::Depth, depth_core, Box::new(GraphJob(depth_runner)))?;
+        let pose = Worker::spawn(GraphKind::Pose, pose_core, Box::new(GraphJob(pose_runner)))?;
+        let (pw, ph) = pose_graph.metadata.pose_size;
+        let pose_len = 3 * pw as usize * ph as usize;
+        let metadata = depth_graph.metadata;
+        log::info!(
+            "engine ready: depth {}x{}, pose {}x{}, input_scale {}, trained on: {}",
+            metadata.depth_size.0,
+            metadata.depth_size.1,
+            pw,
+            ph,
+            metadata.input_scale,
+            metadata.training_data
+        );
+        Ok(Self {
+            metadata,
+            depth,
+            pose,
+            pose_current: vec![0.0; pose_len],
+            pose_previous: vec![0.0; pose_len],
+            has_previous: false,
+            last_timestamp_us: None,
+            trajectory: Trajectory::new(config.world_from_first),
+            seq: 0,
+            poisoned: false,
+            max_frame_gap_us: config.max_frame_gap_us,
+            require_valid_depth: config.require_valid_depth,
+        })
+    }
+
+    /// Depth output resolution (W, H).
+    pub fn depth_size(&self) -> (u32, u32) {
+        self.metadata.depth_size
+    }
+
+    /// Pose graph input resolution (w, h).
+    pub fn pose_size(&self) -> (u32, u32) {
+        self.metadata.pose_size
+    }
+
+    /// The depth graph's metadata (both graphs agree on the shared entries).
+    pub fn metadata(&self) -> &ModelMetadata {
+        &self.metadata
+    }
+
+    /// `T_world←cur` of the last accepted frame (the seed before the first).
+    pub fn world_from_current(&self) -> Isometry3<f64> {
+        self.trajectory.world_from_current()
+    }
+
+    /// Frames accepted since the engine was built or reset.
+    pub fn frames_processed(&self) -> u64 {
+        self.seq
+    }
+
+    /// Whether a worker panic made this engine unusable.
+    pub fn is_poisoned(&self) -> bool {
+        self.poisoned
+    }
+
+    /// Forgets the previous frame (e.g. after a camera gap): the next frame gets an
+    /// identity relative pose and chains from the current world pose.
+    pub fn drop_previous_frame(&mut self) {
+        self.has_previous = false;
+    }
+
+    /// Starts over: previous frame and timestamps forgotten, trajectory back to its seed.
+    pub fn reset(&mut self) {
+        self.has_previous = false;
+        self.last_timestamp_us = None;
+        self.trajectory.reset();
+        self.seq = 0;
+    }
+
+    /// Sets the current world pose (`T_world←cur`); later frames chain from it.
+    pub fn seed_world_from_current(&mut self, world_from_current: Isometry3<f64>) {
+        self.trajectory.seed(world_from_current);
+    }
+
+    /// Runs both graphs on `frame`; writes depth into `out` and returns the poses.
+    ///
+    /// Real time: no allocation in our code, no thread creation; blocks until both
+    /// workers are done. On any error the engine's state (previous frame, trajectory,
+    /// timestamps) is exactly as before the call, and the next good frame is processed.
+    ///
+    /// # Errors
+    /// [`EngineError::Frame`] for a frame or buffer that breaks a rule (each rule has its
+    /// own [`FrameError`] variant); [`EngineError::Inference`] when tract fails;
+    /// [`EngineError::WorkerPanicked`] / [`EngineError::Poisoned`] after a panic.
+    pub fn process(&mut self, frame: &Frame<'_>, out: &mut DepthOut<'_>) -> Result<FrameResult, EngineError> {
+        let start = Instant::now();
+        if self.poisoned {
+            return Err(EngineError::Poisoned);
+        }
+        frame.check()?;
+        self.check_outputs(frame, out)?;
+        if let Some(previous_us) = self.last_timestamp_us {
+            if frame.timestamp_us <= previous_us {
+                return Err(FrameError::TimestampNotIncreasing { previous_us, got_us: frame.timestamp_us }.into());
+            }
+        }
+        let (valid_depth_px, rejected_depth_px) = frame.depth.census();
+        let mut flags = 0;
+        if rejected_depth_px > 0 {
+            flags |= FrameFlags::REJECTED_DEPTH;
+        }
+        if valid_depth_px == 0 {
+            if self.require_valid_depth {
+                return Err(FrameError::NoValidDepth { rejected: rejected_depth_px }.into());
+            }
+            flags |= FrameFlags::NO_VALID_DEPTH;
+        }
+        let mut use_previous = self.has_previous;
+        if let (true, Some(gap), Some(prev)) = (use_previous, self.max_frame_gap_us, self.last_timestamp_us) {
+            if frame.timestamp_us - prev > gap {
+                use_previous = false;
+                flags |= FrameFlags::TIME_GAP;
+            }
+        }
+        if !use_previous {
+            flags |= FrameFlags::NO_PREVIOUS_FRAME;
+        }
+
+        // Depth inputs, then start the depth graph; the pose inputs are prepared while it runs.
+        let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
+        let input_scale = self.metadata.input_scale;
+        let mut model_valid_depth_px = 0;
+        let depth_started = self.depth.job_mut().and_then(|job| {
+            job.0.with_input_mut(0, |rgb| preprocess::rgb_to_normalised_chw(&frame.rgb, dw, dh, rgb))?;
+            model_valid_depth_px = job.0.with_input_mut(1, |sparse| {
+                preprocess::sparse_depth_to_input(&frame.depth, dw, dh, input_scale, sparse)
+            })?;
+            Ok(())
+        });
+        let depth_started = depth_started.and_then(|()| self.depth.start());
+
+        let (pw, ph) = (self.metadata.pose_size.0 as usize, self.metadata.pose_size.1 as usize);
+        preprocess::rgb_to_normalised_chw(&frame.rgb, pw, ph, &mut self.pose_current);
+        let pose_started = if use_previous {
+            let (current, previous) = (&self.pose_current, &self.pose_previous);
+            let filled = self.pose.job_mut().and_then(|job| {
+                job.0.with_input_mut(0, |frames| {
+                    // channels 0–2: current (target) image, 3–5: previous (source) image
+                    for (dst, src) in frames.iter_mut().zip(current.iter().chain(previous.iter())) {
+                        *dst = *src;
+                    }
+                })
+            });
+            Some(filled.and_then(|()| self.pose.start()))
+        } else {
+            None
+        };
+        let preprocessed = Instant::now();
+
+        // Collect whatever was started, before looking at any error, so no job is lost.
+        let depth_done = depth_started.and_then(|()| self.depth.finish());
+        let pose_done = pose_started.map(|started| started.and_then(|()| self.pose.finish()));
+        let collected = Instant::now();
+        let depth_graph = match depth_done {
+            Ok(elapsed) => elapsed,
+            Err(e) => return Err(self.note_failure(e)),
+        };
+        let mut pose_vec6 = [0.0f32; 6];
+        let pose_graph = match pose_done {
+            None => Duration::ZERO,
+            Some(Err(e)) => return Err(self.note_failure(e)),
+            Some(Ok(elapsed)) => {
+                let raw = self.pose.job_mut()?.0.output();
+                for (dst, src) in pose_vec6.iter_mut().zip(raw) {
+                    *dst = *src;
+                }
+                if !pose_vec6.iter().all(|v| v.is_finite()) {
+                    return Err(EngineError::Inference {
+                        graph: GraphKind::Pose,
+                        detail: "the pose graph returned non-finite values".into(),
+                    });
+                }
+                elapsed
+            }
+        };
+
+        // Depth out.
+        let depth = self.depth.job_mut()?.0.output();
+        for (dst, src) in out.model_res.iter_mut().zip(depth) {
+            *dst = *src;
+        }
+        if let Some(sensor) = out.sensor_res.as_deref_mut() {
+            let (sw, sh) = (frame.rgb.width as usize, frame.rgb.height as usize);
+            preprocess::resample_plane(depth, dw, dh, sensor, sw, sh);
+        }
+
+        // Commit: only now does the engine state change.
+        let prev_from_current =
+            if use_previous { isometry_from_vec6(&pose_vec6) } else { Isometry3::identity() };
+        let world_from_current = self.trajectory.push(&prev_from_current);
+        std::mem::swap(&mut self.pose_current, &mut self.pose_previous);
+        self.has_previous = true;
+        self.last_timestamp_us = Some(frame.timestamp_us);
+        self.seq += 1;
+
+        let end = Instant::now();
+        Ok(FrameResult {
+            seq: self.seq,
+            timestamp_us: frame.timestamp_us,
+            prev_from_current,
+            world_from_current,
+            pose_vec6,
+            flags: FrameFlags(flags),
+            timings: StageTimings {
+                preprocess: preprocessed - start,
+                depth_graph,
+                pose_graph,
+                postprocess: end - collected,
+                total: end - start,
+            },
+            valid_depth_px,
+            rejected_depth_px,
+            model_valid_depth_px,
+            model_intrinsics: frame.intrinsics.scaled(frame.size(), self.metadata.depth_size),
+        })
+    }
+
+    fn check_outputs(&self, frame: &Frame<'_>, out: &DepthOut<'_>) -> Result<(), FrameError> {
+        let (dw, dh) = self.metadata.depth_size;
+        let needed = dw as usize * dh as usize;
+        if out.model_res.len() != needed {
+            return Err(FrameError::OutputSize { which: "depth (model resolution)", len: out.model_res.len(), needed });
+        }
+        if let Some(sensor) = out.sensor_res.as_deref() {
+            let needed = frame.rgb.width as usize * frame.rgb.height as usize;
+            if sensor.len() != needed {
+                return Err(FrameError::OutputSize { which: "depth (sensor resolution)", len: sensor.len(), needed });
+            }
+        }
+        Ok(())
+    }
+
+    /// A panicked or vanished worker poisons the engine; other failures do not.
+    fn note_failure(&mut self, e: EngineError) -> EngineError {
+        if matches!(e, EngineError::WorkerPanicked { .. } | EngineError::Poisoned) {
+            self.poisoned = true;
+        }
+        e
+    }
+}

@@ -1,0 +1,240 @@
+//! What a camera frame looks like to the engine, and the checks it must pass.
+//!
+//! Every field carries its unit. A frame borrows the caller's memory (a camera DMA
+//! buffer, an iceoryx2 sample); nothing is copied before preprocessing.
+
+use crate::error::FrameError;
+
+/// Pinhole intrinsics in pixels of the image they belong to (design §5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
+    /// Focal length along x, pixels.
+    pub fx_px: f64,
+    /// Focal length along y, pixels.
+    pub fy_px: f64,
+    /// Principal point x, pixels.
+    pub cx_px: f64,
+    /// Principal point y, pixels.
+    pub cy_px: f64,
+}
+
+impl Intrinsics {
+    /// TUM RGB-D freiburg1 (640×480).
+    pub const TUM_FR1: Self = Self { fx_px: 517.3, fy_px: 516.5, cx_px: 318.6, cy_px: 255.3 };
+    /// TUM RGB-D freiburg2 (640×480).
+    pub const TUM_FR2: Self = Self { fx_px: 520.9, fy_px: 521.0, cx_px: 325.1, cy_px: 249.7 };
+    /// TUM RGB-D freiburg3 (640×480).
+    pub const TUM_FR3: Self = Self { fx_px: 535.4, fy_px: 539.2, cx_px: 320.1, cy_px: 247.6 };
+
+    /// The same camera seen at another resolution (pixel-centre convention: a pixel's
+    /// centre sits at `i + 0.5`).
+    pub fn scaled(&self, from: (u32, u32), to: (u32, u32)) -> Self {
+        let sx = f64::from(to.0) / f64::from(from.0);
+        let sy = f64::from(to.1) / f64::from(from.1);
+        Self {
+            fx_px: self.fx_px * sx,
+            fy_px: self.fy_px * sy,
+            cx_px: (self.cx_px + 0.5) * sx - 0.5,
+            cy_px: (self.cy_px + 0.5) * sy - 0.5,
+        }
+    }
+
+    /// Checks that the intrinsics describe an image of `width`×`height`: finite positive
+    /// focal lengths and a principal point inside the image.
+    pub fn check_fits(&self, width: u32, height: u32) -> Result<(), FrameError> {
+        let bad = |reason: &'static str| Err(FrameError::IntrinsicsDoNotFit { reason, intrinsics: *self, width, height });
+        let all_finite = [self.fx_px, self.fy_px, self.cx_px, self.cy_px].iter().all(|v| v.is_finite());
+        if !all_finite {
+            return bad("a value is NaN or infinite");
+        }
+        if self.fx_px <= 0.0 || self.fy_px <= 0.0 {
+            return bad("focal length must be > 0");
+        }
+        if !(0.0..=f64::from(width)).contains(&self.cx_px) || !(0.0..=f64::from(height)).contains(&self.cy_px) {
+            return bad("principal point lies outside the image");
+        }
+        Ok(())
+    }
+}
+
+/// Interleaved RGB, 8 bits per channel, rows `stride_bytes` apart.
+#[derive(Debug, Clone, Copy)]
+pub struct RgbImage<'a> {
+    /// Pixel bytes, `R G B R G B …`, at least `stride_bytes·(height−1) + 3·width` long.
+    pub data: &'a [u8],
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Distance between row starts, bytes (≥ 3·width).
+    pub stride_bytes: usize,
+}
+
+impl<'a> RgbImage<'a> {
+    /// A tightly packed image (`stride = 3·width`).
+    pub fn packed(data: &'a [u8], width: u32, height: u32) -> Self {
+        Self { data, width, height, stride_bytes: 3 * width as usize }
+    }
+
+    pub(crate) fn check(&self) -> Result<(), FrameError> {
+        check_plane("rgb", self.width, self.height, self.stride_bytes, 3 * self.width as usize, self.data.len())
+    }
+
+    /// The bytes of row `y` (3·width long).
+    pub(crate) fn row(&self, y: usize) -> &'a [u8] {
+        let start = y * self.stride_bytes;
+        self.data.get(start..start + 3 * self.width as usize).unwrap_or(&[])
+    }
+}
+
+/// How depth samples are encoded. Missing samples are 0; for f32, NaN, ±inf and values
+/// ≤ 0 are treated as missing as well (and counted in [`crate::FrameResult::rejected_depth_px`]).
+#[derive(Debug, Clone, Copy)]
+pub enum DepthPixels<'a> {
+    /// Integer depth, `depth_m = raw / scale` (TUM: 5000, KITTI: 256); 0 = missing.
+    U16 {
+        /// Samples, row-major, rows `stride_px` apart.
+        data: &'a [u16],
+        /// Raw units per metre.
+        scale: f32,
+    },
+    /// Depth in metres.
+    F32Metres {
+        /// Samples, row-major, rows `stride_px` apart.
+        data: &'a [f32],
+    },
+}
+
+/// Sparse depth registered to the RGB image (same width and height).
+#[derive(Debug, Clone, Copy)]
+pub struct SparseDepth<'a> {
+    /// Samples and their encoding.
+    pub pixels: DepthPixels<'a>,
+    /// Width, pixels (must equal the RGB width).
+    pub width: u32,
+    /// Height, pixels (must equal the RGB height).
+    pub height: u32,
+    /// Distance between row starts, in samples (≥ width).
+    pub stride_px: usize,
+}
+
+impl<'a> SparseDepth<'a> {
+    /// Tightly packed u16 depth with `scale` raw units per metre.
+    pub fn packed_u16(data: &'a [u16], scale: f32, width: u32, height: u32) -> Self {
+        Self { pixels: DepthPixels::U16 { data, scale }, width, height, stride_px: width as usize }
+    }
+
+    /// Tightly packed f32 depth in metres.
+    pub fn packed_f32(data: &'a [f32], width: u32, height: u32) -> Self {
+        Self { pixels: DepthPixels::F32Metres { data }, width, height, stride_px: width as usize }
+    }
+
+    pub(crate) fn check(&self) -> Result<(), FrameError> {
+        let len = match self.pixels {
+            DepthPixels::U16 { data, scale } => {
+                if !(scale.is_finite() && scale > 0.0) {
+                    return Err(FrameError::BadDepthScale { scale });
+                }
+                data.len()
+            }
+            DepthPixels::F32Metres { data } => data.len(),
+        };
+        check_plane("depth", self.width, self.height, self.stride_px, self.width as usize, len)
+    }
+
+    /// Depth in metres at (x, y), `None` where missing or invalid.
+    #[inline]
+    pub(crate) fn metres_at(&self, x: usize, y: usize) -> Option<f32> {
+        let i = y * self.stride_px + x;
+        let d = match self.pixels {
+            DepthPixels::U16 { data, scale } => f32::from(*data.get(i)?) / scale,
+            DepthPixels::F32Metres { data } => *data.get(i)?,
+        };
+        // NaN fails this comparison too.
+        (d > 0.0 && d.is_finite()).then_some(d)
+    }
+
+    /// Counts (valid, rejected) samples: rejected are NaN, ±inf and negative values.
+    pub(crate) fn census(&self) -> (u32, u32) {
+        let (mut valid, mut rejected) = (0u32, 0u32);
+        for y in 0..self.height as usize {
+            let start = y * self.stride_px;
+            let range = start..start + self.width as usize;
+            match self.pixels {
+                DepthPixels::U16 { data, .. } => {
+                    valid += data.get(range).unwrap_or(&[]).iter().filter(|&&d| d > 0).count() as u32;
+                }
+                DepthPixels::F32Metres { data } => {
+                    for &d in data.get(range).unwrap_or(&[]) {
+                        if d > 0.0 && d.is_finite() {
+                            valid += 1;
+                        } else if d != 0.0 {
+                            rejected += 1;
+                        }
+                    }
+                }
+            }
+        }
+        (valid, rejected)
+    }
+}
+
+/// One camera frame: image, registered sparse depth, capture time and intrinsics.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a> {
+    /// Capture time, microseconds on a monotonic clock; must increase frame to frame.
+    pub timestamp_us: u64,
+    /// The colour image.
+    pub rgb: RgbImage<'a>,
+    /// Sparse (or dense, noisy) depth registered to `rgb`.
+    pub depth: SparseDepth<'a>,
+    /// Intrinsics of `rgb`, pixels.
+    pub intrinsics: Intrinsics,
+}
+
+impl Frame<'_> {
+    /// Sensor resolution (width, height).
+    pub fn size(&self) -> (u32, u32) {
+        (self.rgb.width, self.rgb.height)
+    }
+
+    /// Every check that does not depend on engine state.
+    pub(crate) fn check(&self) -> Result<(), FrameError> {
+        self.rgb.check()?;
+        self.depth.check()?;
+        if (self.depth.width, self.depth.height) != (self.rgb.width, self.rgb.height) {
+            return Err(FrameError::DepthSizeMismatch {
+                rgb: (self.rgb.width, self.rgb.height),
+                depth: (self.depth.width, self.depth.height),
+            });
+        }
+        self.intrinsics.check_fits(self.rgb.width, self.rgb.height)
+    }
+}
+
+/// Largest sensor side accepted; keeps every index computation far from overflow.
+pub const MAX_SENSOR_SIDE_PX: u32 = 16_384;
+
+fn check_plane(
+    plane: &'static str,
+    width: u32,
+    height: u32,
+    stride: usize,
+    row_len: usize,
+    len: usize,
+) -> Result<(), FrameError> {
+    if width == 0 || height == 0 {
+        return Err(FrameError::ZeroDimension { plane, width, height });
+    }
+    if width > MAX_SENSOR_SIDE_PX || height > MAX_SENSOR_SIDE_PX {
+        return Err(FrameError::TooLarge { plane, width, height, max: MAX_SENSOR_SIDE_PX });
+    }
+    if stride < row_len {
+        return Err(FrameError::StrideTooSmall { plane, stride, row_len });
+    }
+    let needed = stride * (height as usize - 1) + row_len;
+    if len < needed {
+        return Err(FrameError::BufferTooSmall { plane, len, needed });
+    }
+    Ok(())
+}

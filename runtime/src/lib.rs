@@ -1,0 +1,47 @@
+//! # dfinenet-runtime
+//!
+//! The DFineNet inference engine (Zhang et al., 2019): dense depth in metres and camera
+//! ego-motion from an RGB image plus sparse, noisy depth (LiDAR, ToF, stereo), running two
+//! ONNX graphs with tract. See `design.md` §3–§5 for the data flow, the model contract,
+//! units and the pose convention.
+//!
+//! ```no_run
+//! use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth};
+//!
+//! let mut engine = Engine::new(EngineConfig::new(
+//!     ModelSource::path("models/depth.onnx"),
+//!     ModelSource::path("models/pose.onnx"),
+//! ))?;
+//! let (w, h) = engine.depth_size();
+//! let mut depth_m = vec![0.0f32; (w * h) as usize]; // made once, reused every frame
+//! # let (rgb, depth) = (vec![0u8; 640 * 480 * 3], vec![0u16; 640 * 480]);
+//! let frame = Frame {
+//!     timestamp_us: 1_000_000,
+//!     rgb: RgbImage::packed(&rgb, 640, 480),
+//!     depth: SparseDepth::packed_u16(&depth, 5000.0, 640, 480),
+//!     intrinsics: Intrinsics::TUM_FR1,
+//! };
+//! let result = engine.process(&frame, &mut DepthOut { model_res: &mut depth_m, sensor_res: None })?;
+//! println!("camera at {}", result.world_from_current.translation.vector);
+//! # Ok::<(), dfinenet_runtime::EngineError>(())
+//! ```
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+)]
+
+pub mod contract;
+mod engine;
+mod error;
+mod frame;
+mod model;
+pub mod pose;
+pub mod preprocess;
+mod worker;
+
+pub use engine::{DepthOut, Engine, EngineConfig, FrameFlags, FrameResult, StageTimings};
+pub use error::{EngineError, FrameError, GraphKind, ModelError};
+pub use frame::{DepthPixels, Frame, Intrinsics, RgbImage, SparseDepth, MAX_SENSOR_SIDE_PX};
+pub use model::ModelSource;
+pub use nalgebra;

@@ -1,0 +1,169 @@
+//! Shared helpers for the integration tests: fixture paths, the onnxruntime reference
+//! frames (`fixtures/reference/`, made by `fixtures/make_fixtures.py`) and synthetic frames.
+
+use std::path::PathBuf;
+
+use dfinenet_runtime::{Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth};
+use serde::Deserialize;
+
+/// `tests/fixtures/`.
+pub fn fixtures_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures")
+}
+
+/// A fixture model by file name.
+pub fn model(name: &str) -> PathBuf {
+    fixtures_dir().join("models").join(name)
+}
+
+/// Engine config on the fixture depth and pose graphs (workers unpinned: tests run in parallel).
+pub fn fixture_config() -> EngineConfig {
+    let mut config = EngineConfig::new(ModelSource::path(model("depth.onnx")), ModelSource::path(model("pose.onnx")));
+    config.pin_workers = false;
+    config
+}
+
+/// An engine on the fixture graphs.
+pub fn fixture_engine() -> Engine {
+    Engine::new(fixture_config()).unwrap_or_else(|e| panic!("fixture engine: {e}"))
+}
+
+#[derive(Deserialize)]
+struct ManifestFrame {
+    rgb: String,
+    depth_u16: String,
+    expected_depth_m: String,
+}
+
+#[derive(Deserialize)]
+struct Manifest {
+    width: u32,
+    height: u32,
+    depth_scale: f32,
+    timestamps_us: Vec<u64>,
+    frames: Vec<ManifestFrame>,
+    expected_pose_frame1: Vec<f32>,
+    tolerance: f32,
+}
+
+/// One reference frame with onnxruntime's output for it.
+pub struct ReferenceFrame {
+    /// RGB8, packed.
+    pub rgb: Vec<u8>,
+    /// u16 depth, packed, `depth_scale` units per metre.
+    pub depth: Vec<u16>,
+    /// onnxruntime's depth output, metres.
+    pub expected_depth_m: Vec<f32>,
+    /// Capture time.
+    pub timestamp_us: u64,
+}
+
+/// The reference sequence.
+pub struct Reference {
+    /// Width = depth graph width.
+    pub width: u32,
+    /// Height = depth graph height.
+    pub height: u32,
+    /// u16 units per metre.
+    pub depth_scale: f32,
+    /// Frames 0 and 1.
+    pub frames: Vec<ReferenceFrame>,
+    /// onnxruntime's pose for (frame 1, frame 0).
+    pub expected_pose_frame1: [f32; 6],
+    /// Allowed absolute difference.
+    pub tolerance: f32,
+}
+
+fn read(name: &str) -> Vec<u8> {
+    let path = fixtures_dir().join("reference").join(name);
+    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+impl Reference {
+    /// Loads `fixtures/reference/manifest.json` and its files.
+    pub fn load() -> Self {
+        let m: Manifest = serde_json::from_slice(&read("manifest.json")).unwrap_or_else(|e| panic!("manifest: {e}"));
+        let frames = m
+            .frames
+            .iter()
+            .zip(&m.timestamps_us)
+            .map(|(f, &timestamp_us)| ReferenceFrame {
+                rgb: read(&f.rgb),
+                depth: read(&f.depth_u16).chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect(),
+                expected_depth_m: read(&f.expected_depth_m)
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect(),
+                timestamp_us,
+            })
+            .collect();
+        let mut pose = [0.0; 6];
+        pose.copy_from_slice(&m.expected_pose_frame1);
+        Self { width: m.width, height: m.height, depth_scale: m.depth_scale, frames, expected_pose_frame1: pose, tolerance: m.tolerance }
+    }
+
+    /// Reference frame `k` as an engine [`Frame`].
+    pub fn frame(&self, k: usize) -> Frame<'_> {
+        let f = &self.frames[k];
+        Frame {
+            timestamp_us: f.timestamp_us,
+            rgb: RgbImage::packed(&f.rgb, self.width, self.height),
+            depth: SparseDepth::packed_u16(&f.depth, self.depth_scale, self.width, self.height),
+            intrinsics: Intrinsics { fx_px: 50.0, fy_px: 50.0, cx_px: 31.5, cy_px: 23.5 },
+        }
+    }
+}
+
+/// Owned pixels of a synthetic frame of any size: textured RGB, ~10 % depth samples on a
+/// slanted plane.
+pub struct SyntheticFrame {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// RGB8 packed.
+    pub rgb: Vec<u8>,
+    /// Depth in metres, 0 = missing.
+    pub depth_m: Vec<f32>,
+}
+
+impl SyntheticFrame {
+    /// Deterministic frame number `k` of size `width`×`height`.
+    pub fn new(width: u32, height: u32, k: u32) -> Self {
+        let (w, h) = (width as usize, height as usize);
+        let mut rgb = vec![0u8; w * h * 3];
+        let mut depth_m = vec![0.0f32; w * h];
+        let mut state = 0x9E37_79B9u32 ^ k;
+        for y in 0..h {
+            for x in 0..w {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                let i = y * w + x;
+                let xf = x as f32 + 2.0 * k as f32;
+                rgb[3 * i] = (128.0 + 100.0 * (xf / 7.0).sin()) as u8;
+                rgb[3 * i + 1] = (128.0 + 90.0 * (y as f32 / 5.0).cos()) as u8;
+                rgb[3 * i + 2] = (state & 0xff) as u8;
+                if state % 10 == 0 {
+                    depth_m[i] = 1.5 + 0.01 * x as f32 + 0.02 * y as f32;
+                }
+            }
+        }
+        Self { width, height, rgb, depth_m }
+    }
+
+    /// As an engine frame with f32 depth and centred intrinsics.
+    pub fn frame(&self, timestamp_us: u64) -> Frame<'_> {
+        Frame {
+            timestamp_us,
+            rgb: RgbImage::packed(&self.rgb, self.width, self.height),
+            depth: SparseDepth::packed_f32(&self.depth_m, self.width, self.height),
+            intrinsics: Intrinsics {
+                fx_px: self.width as f64,
+                fy_px: self.width as f64,
+                cx_px: self.width as f64 / 2.0,
+                cy_px: self.height as f64 / 2.0,
+            },
+        }
+    }
+}
