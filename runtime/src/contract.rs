@@ -18,17 +18,17 @@ pub const MAX_MODEL_SIDE_PX: u32 = 4096;
 
 /// Graph input and output names.
 pub mod names {
-    /// Depth graph input: normalised RGB, f32 [1,3,H,W].
+    /// Depth graph input: normalised RGB, f32 `[1,3,H,W]`.
     pub const RGB: &str = "rgb";
-    /// Depth graph input: sparse depth × input_scale, f32 [1,1,H,W].
+    /// Depth graph input: sparse depth × input_scale, f32 `[1,1,H,W]`.
     pub const SPARSE: &str = "sparse";
-    /// Depth graph output: dense depth in metres, f32 [1,1,H,W].
+    /// Depth graph output: dense depth in metres, f32 `[1,1,H,W]`.
     pub const DEPTH: &str = "depth";
-    /// Pose graph input: current (channels 0–2) and previous (3–5) image, f32 [1,6,h,w].
+    /// Pose graph input: current (channels 0–2) and previous (3–5) image, f32 `[1,6,h,w]`.
     pub const FRAMES: &str = "frames";
-    /// Pose graph output: `[tx,ty,tz,rx,ry,rz]`, f32 [1,6].
+    /// Pose graph output: `[tx,ty,tz,rx,ry,rz]`, f32 `[1,6]`.
     pub const POSE: &str = "pose";
-    /// Optional pose graph output: explainability mask, f32 [1,1,h,w]; the runtime prunes it.
+    /// Optional pose graph output: explainability mask, f32 `[1,1,h,w]`; the runtime prunes it.
     pub const MASK: &str = "mask";
 }
 
@@ -288,11 +288,7 @@ fn check_value_info(
             && declared.iter().zip(expected).all(|(d, &e)| d.is_none_or(|d| d == e as i64));
         if !matches {
             let shown: Vec<String> = declared.iter().map(|d| d.map_or("?".into(), |v| v.to_string())).collect();
-            return Err(fail(format!(
-                "{role} '{}' has shape [{}], expected {expected:?}",
-                spec.name,
-                shown.join(",")
-            )));
+            return Err(fail(format!("{role} '{}' has shape [{}], expected {expected:?}", spec.name, shown.join(","))));
         }
     }
     Ok(())

@@ -363,8 +363,7 @@ impl Engine {
         }
 
         // Commit: only now does the engine state change.
-        let prev_from_current =
-            if use_previous { isometry_from_vec6(&pose_vec6) } else { Isometry3::identity() };
+        let prev_from_current = if use_previous { isometry_from_vec6(&pose_vec6) } else { Isometry3::identity() };
         let world_from_current = self.trajectory.push(&prev_from_current);
         std::mem::swap(&mut self.pose_current, &mut self.pose_previous);
         self.has_previous = true;

@@ -42,7 +42,8 @@ impl Intrinsics {
     /// Checks that the intrinsics describe an image of `width`×`height`: finite positive
     /// focal lengths and a principal point inside the image.
     pub fn check_fits(&self, width: u32, height: u32) -> Result<(), FrameError> {
-        let bad = |reason: &'static str| Err(FrameError::IntrinsicsDoNotFit { reason, intrinsics: *self, width, height });
+        let bad =
+            |reason: &'static str| Err(FrameError::IntrinsicsDoNotFit { reason, intrinsics: *self, width, height });
         let all_finite = [self.fx_px, self.fy_px, self.cx_px, self.cy_px].iter().all(|v| v.is_finite());
         if !all_finite {
             return bad("a value is NaN or infinite");

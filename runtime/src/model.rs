@@ -98,9 +98,8 @@ impl LoadedGraph {
 
         let mut model = onnx.model_for_proto_model(&proto).map_err(tract_err(graph, "parse"))?;
         for (spec, &slot) in inputs.iter().zip(&input_slots) {
-            model = model
-                .with_input_fact(slot, f32::fact(spec.dims()).into())
-                .map_err(tract_err(graph, "type-check"))?;
+            model =
+                model.with_input_fact(slot, f32::fact(spec.dims()).into()).map_err(tract_err(graph, "type-check"))?;
         }
         // Keep only the contract's required output: the mask decoder is training-only.
         let keep: Vec<OutletId> = model
@@ -111,7 +110,10 @@ impl LoadedGraph {
             .filter(|&o| model.outlet_label(o) == Some(output.name) || model.node(o.node).name == output.name)
             .collect();
         if keep.len() != 1 {
-            return Err(ModelError::Contract { graph, what: format!("tract finds no single output '{}'", output.name) });
+            return Err(ModelError::Contract {
+                graph,
+                what: format!("tract finds no single output '{}'", output.name),
+            });
         }
         model.select_output_outlets(&keep).map_err(tract_err(graph, "type-check"))?;
         let typed = model.into_optimized().map_err(tract_err(graph, "optimise"))?;
@@ -152,12 +154,10 @@ impl GraphRunner {
         let state = TypedSimpleState::new(&loaded.plan).map_err(tract_err(graph, "plan"))?;
         let mut inputs: Vec<Arc<Tensor>> = Vec::with_capacity(loaded.inputs.len());
         for slot in 0..loaded.inputs.len() {
-            let spec = loaded
-                .input_slots
-                .iter()
-                .position(|&s| s == slot)
-                .and_then(|i| loaded.inputs.get(i))
-                .ok_or_else(|| ModelError::Contract { graph, what: format!("graph input {slot} is not in the contract") })?;
+            let spec =
+                loaded.input_slots.iter().position(|&s| s == slot).and_then(|i| loaded.inputs.get(i)).ok_or_else(
+                    || ModelError::Contract { graph, what: format!("graph input {slot} is not in the contract") },
+                )?;
             inputs.push(Arc::new(Tensor::zero::<f32>(spec.dims()).map_err(tract_err(graph, "plan"))?));
         }
         let output = vec![0.0; loaded.output.dims().iter().product()];

@@ -47,11 +47,7 @@ pub fn quaternion_xyzw(pose: &Isometry3<f64>) -> [f64; 4] {
 pub fn write_tum_line(out: &mut impl fmt::Write, timestamp_s: f64, pose: &Isometry3<f64>) -> fmt::Result {
     let t = pose.translation.vector;
     let [qx, qy, qz, qw] = quaternion_xyzw(pose);
-    write!(
-        out,
-        "{timestamp_s:.6} {:.9} {:.9} {:.9} {qx:.9} {qy:.9} {qz:.9} {qw:.9}",
-        t.x, t.y, t.z
-    )
+    write!(out, "{timestamp_s:.6} {:.9} {:.9} {:.9} {qx:.9} {qy:.9} {qz:.9} {qw:.9}", t.x, t.y, t.z)
 }
 
 /// Accumulated camera trajectory `T_world←cur`.

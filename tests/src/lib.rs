@@ -99,7 +99,14 @@ impl Reference {
             .collect();
         let mut pose = [0.0; 6];
         pose.copy_from_slice(&m.expected_pose_frame1);
-        Self { width: m.width, height: m.height, depth_scale: m.depth_scale, frames, expected_pose_frame1: pose, tolerance: m.tolerance }
+        Self {
+            width: m.width,
+            height: m.height,
+            depth_scale: m.depth_scale,
+            frames,
+            expected_pose_frame1: pose,
+            tolerance: m.tolerance,
+        }
     }
 
     /// Reference frame `k` as an engine [`Frame`].
@@ -144,7 +151,7 @@ impl SyntheticFrame {
                 rgb[3 * i] = (128.0 + 100.0 * (xf / 7.0).sin()) as u8;
                 rgb[3 * i + 1] = (128.0 + 90.0 * (y as f32 / 5.0).cos()) as u8;
                 rgb[3 * i + 2] = (state & 0xff) as u8;
-                if state % 10 == 0 {
+                if state.is_multiple_of(10) {
                     depth_m[i] = 1.5 + 0.01 * x as f32 + 0.02 * y as f32;
                 }
             }

@@ -183,7 +183,8 @@ fn nan_inf_and_negative_depth_are_treated_as_missing() {
     let run = |depth: &[f32]| {
         let mut engine = fixture_engine();
         let mut out = vec![0.0f32; metres.len()];
-        let f = Frame { depth: SparseDepth::packed_f32(depth, reference.width, reference.height), ..reference.frame(0) };
+        let f =
+            Frame { depth: SparseDepth::packed_f32(depth, reference.width, reference.height), ..reference.frame(0) };
         let r = engine.process(&f, &mut DepthOut { model_res: &mut out, sensor_res: None }).unwrap();
         (out, r)
     };
@@ -213,8 +214,12 @@ fn output_buffers_of_the_wrong_size() {
     let mut engine = fixture_engine();
     for len in [0, n - 1, n + 1] {
         let mut depth = vec![0.0f32; len];
-        let err = engine.process(&reference.frame(0), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap_err();
-        assert!(matches!(err, EngineError::Frame(FrameError::OutputSize { which: "depth (model resolution)", .. })), "{err}");
+        let err =
+            engine.process(&reference.frame(0), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap_err();
+        assert!(
+            matches!(err, EngineError::Frame(FrameError::OutputSize { which: "depth (model resolution)", .. })),
+            "{err}"
+        );
     }
     let mut depth = vec![0.0f32; n];
     let mut sensor = vec![0.0f32; n - 1];

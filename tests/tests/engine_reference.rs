@@ -46,7 +46,8 @@ fn same_input_twice_gives_bitwise_same_output() {
         let mut out = Vec::new();
         for k in 0..2 {
             let mut depth = vec![0.0f32; (reference.width * reference.height) as usize];
-            let r = engine.process(&reference.frame(k), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+            let r =
+                engine.process(&reference.frame(k), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
             out.push((depth.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), r.pose_vec6.map(f32::to_bits)));
         }
         out
@@ -84,8 +85,10 @@ fn models_load_from_bytes_exactly_as_from_files() {
     for k in 0..2 {
         let mut a = vec![0.0f32; (reference.width * reference.height) as usize];
         let mut b = a.clone();
-        let ra = from_bytes.process(&reference.frame(k), &mut DepthOut { model_res: &mut a, sensor_res: None }).unwrap();
-        let rb = from_files.process(&reference.frame(k), &mut DepthOut { model_res: &mut b, sensor_res: None }).unwrap();
+        let ra =
+            from_bytes.process(&reference.frame(k), &mut DepthOut { model_res: &mut a, sensor_res: None }).unwrap();
+        let rb =
+            from_files.process(&reference.frame(k), &mut DepthOut { model_res: &mut b, sensor_res: None }).unwrap();
         assert_eq!(a, b);
         assert_eq!(ra.pose_vec6, rb.pose_vec6);
     }
@@ -130,7 +133,9 @@ fn trajectory_chains_relative_poses_and_can_be_reset_seeded_and_cut() {
     let frames: Vec<SyntheticFrame> = (0..4).map(|k| SyntheticFrame::new(w, h, k)).collect();
     let mut expected = dfinenet_runtime::nalgebra::Isometry3::identity();
     for (k, f) in frames.iter().enumerate() {
-        let r = engine.process(&f.frame(33_333 * (k as u64 + 1)), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+        let r = engine
+            .process(&f.frame(33_333 * (k as u64 + 1)), &mut DepthOut { model_res: &mut depth, sensor_res: None })
+            .unwrap();
         expected *= r.prev_from_current;
         assert!((r.world_from_current.translation.vector - expected.translation.vector).norm() < 1e-12);
         assert!(r.world_from_current.rotation.angle_to(&expected.rotation) < 1e-12);
@@ -143,12 +148,14 @@ fn trajectory_chains_relative_poses_and_can_be_reset_seeded_and_cut() {
     // dropping the previous frame: identity relative pose, world pose carried on
     let before = engine.world_from_current();
     engine.drop_previous_frame();
-    let r = engine.process(&frames[0].frame(200_000), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+    let r =
+        engine.process(&frames[0].frame(200_000), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
     assert!(r.flags.contains(FrameFlags::NO_PREVIOUS_FRAME));
     assert_eq!(r.world_from_current, before);
 
     // a time gap above the configured limit does the same, flagged
-    let r = engine.process(&frames[1].frame(5_000_000), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+    let r =
+        engine.process(&frames[1].frame(5_000_000), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
     assert!(r.flags.contains(FrameFlags::TIME_GAP) && r.flags.contains(FrameFlags::NO_PREVIOUS_FRAME));
 
     // seed, then reset returns to the seed and forgets timestamps
@@ -173,7 +180,9 @@ fn workers_are_created_at_init_not_per_frame() {
     let after_first = threads();
     let f = SyntheticFrame::new(reference.width, reference.height, 1);
     for k in 0..50 {
-        engine.process(&f.frame(2_000_000 + k * 33_333), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+        engine
+            .process(&f.frame(2_000_000 + k * 33_333), &mut DepthOut { model_res: &mut depth, sensor_res: None })
+            .unwrap();
         assert!(threads() <= after_first, "a frame created a thread");
     }
 }

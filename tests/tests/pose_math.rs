@@ -4,7 +4,9 @@
 use std::f64::consts::FRAC_PI_2;
 
 use dfinenet_runtime::nalgebra::{Isometry3, Matrix4, Point3, Vector3};
-use dfinenet_runtime::pose::{isometry_from_vec6, quaternion_xyzw, rotation_xyz, to_row_major, write_tum_line, Trajectory};
+use dfinenet_runtime::pose::{
+    isometry_from_vec6, quaternion_xyzw, rotation_xyz, to_row_major, write_tum_line, Trajectory,
+};
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -56,7 +58,7 @@ fn rotations_about_each_axis_follow_the_right_hand_rule() {
     assert!((rx * p(0.0, 1.0, 0.0) - p(0.0, 0.0, 1.0)).norm() < F32_TOL); // y → z
     assert!((ry * p(0.0, 0.0, 1.0) - p(1.0, 0.0, 0.0)).norm() < F32_TOL); // z → x
     assert!((rz * p(1.0, 0.0, 0.0) - p(0.0, 1.0, 0.0)).norm() < F32_TOL); // x → y
-    // translation is applied after rotation: T·p = R·p + t
+                                                                          // translation is applied after rotation: T·p = R·p + t
     let t = isometry_from_vec6(&[1.0, 2.0, 3.0, 0.0, 0.0, FRAC_PI_2 as f32]);
     assert!((t * p(1.0, 0.0, 0.0) - p(1.0, 3.0, 3.0)).norm() < F32_TOL);
 }
@@ -65,9 +67,15 @@ fn rotations_about_each_axis_follow_the_right_hand_rule() {
 fn euler_order_is_rx_ry_rz() {
     let (a, b, c) = (0.3, -0.5, 0.7);
     let composed = rotation_xyz(a, b, c).to_rotation_matrix().into_inner();
-    let rx = |t: f64| Matrix4::new(1.0, 0.0, 0.0, 0.0, 0.0, t.cos(), -t.sin(), 0.0, 0.0, t.sin(), t.cos(), 0.0, 0.0, 0.0, 0.0, 1.0);
-    let ry = |t: f64| Matrix4::new(t.cos(), 0.0, t.sin(), 0.0, 0.0, 1.0, 0.0, 0.0, -t.sin(), 0.0, t.cos(), 0.0, 0.0, 0.0, 0.0, 1.0);
-    let rz = |t: f64| Matrix4::new(t.cos(), -t.sin(), 0.0, 0.0, t.sin(), t.cos(), 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let rx = |t: f64| {
+        Matrix4::new(1.0, 0.0, 0.0, 0.0, 0.0, t.cos(), -t.sin(), 0.0, 0.0, t.sin(), t.cos(), 0.0, 0.0, 0.0, 0.0, 1.0)
+    };
+    let ry = |t: f64| {
+        Matrix4::new(t.cos(), 0.0, t.sin(), 0.0, 0.0, 1.0, 0.0, 0.0, -t.sin(), 0.0, t.cos(), 0.0, 0.0, 0.0, 0.0, 1.0)
+    };
+    let rz = |t: f64| {
+        Matrix4::new(t.cos(), -t.sin(), 0.0, 0.0, t.sin(), t.cos(), 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+    };
     let by_hand = rx(a) * ry(b) * rz(c);
     let other_order = rz(c) * ry(b) * rx(a);
     let diff = |m: &Matrix4<f64>| (m.fixed_view::<3, 3>(0, 0) - composed).abs().max();
@@ -102,9 +110,9 @@ fn quaternion_and_tum_line_round_trip() {
         assert_eq!(ours.len(), 8);
         assert_close(&ours, &theirs, F32_TOL, "TUM line");
         // and back: the TUM line rebuilds the same pose
-        let q = dfinenet_runtime::nalgebra::UnitQuaternion::from_quaternion(dfinenet_runtime::nalgebra::Quaternion::new(
-            ours[7], ours[4], ours[5], ours[6],
-        ));
+        let q = dfinenet_runtime::nalgebra::UnitQuaternion::from_quaternion(
+            dfinenet_runtime::nalgebra::Quaternion::new(ours[7], ours[4], ours[5], ours[6]),
+        );
         let back = Isometry3::from_parts(Vector3::new(ours[1], ours[2], ours[3]).into(), q);
         assert_close(&to_row_major(&back), &c.matrix_row_major, 1e-6, "TUM line → matrix");
     }
