@@ -87,9 +87,21 @@ fn bin_objects(shapes: &[Shape], camera: &Camera, world_from_cam: &Isometry3<f64
         near_z: vec![f64::NEG_INFINITY; shapes.len()],
     };
     let cam_from_world = world_from_cam.inverse();
+    // side planes of the view frustum (through the camera centre), inward normals
+    let corners = [
+        (-0.5, -0.5),
+        (f64::from(camera.width) - 0.5, -0.5),
+        (f64::from(camera.width) - 0.5, f64::from(camera.height) - 0.5),
+        (-0.5, f64::from(camera.height) - 0.5),
+    ]
+    .map(|(u, v)| camera.ray_dir(u, v));
+    let sides: [Vector3<f64>; 4] = core::array::from_fn(|k| corners[k].cross(&corners[(k + 1) % 4]).normalize());
     for (i, shape) in shapes.iter().enumerate() {
         let (centre, radius) = shape.bounds();
         let c = cam_from_world * centre;
+        if radius.is_finite() && sides.iter().any(|n| n.dot(&c.coords) < -radius) {
+            continue; // entirely outside the field of view
+        }
         if !radius.is_finite() || c.z - radius < 0.05 {
             // unbounded, or crossing the camera plane: could be anywhere on screen
             if radius.is_finite() && c.z + radius < 0.0 {
