@@ -28,8 +28,15 @@ fn scene(objects: Vec<Shape>) -> Scene {
     }
 }
 
-fn rng() -> rand_chacha::ChaCha8Rng {
-    rand_chacha::ChaCha8Rng::seed_from_u64(0)
+/// Depth and image of `shapes` seen from `pose` by a TUM fr1 camera, no effects, no AA.
+fn render_clean(shapes: Vec<Shape>, pose: &nalgebra::Isometry3<f64>) -> dfinenet_sim::render::Rendered {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    render(&scene(shapes), &Camera::TUM_FR1, pose, 0.0, &Photometric::CLEAN, false, &mut rng)
+}
+
+/// A large wall in the plane x = `x`.
+fn wall(x: f64) -> Shape {
+    Shape::Rect { centre: Point3::new(x, 0.0, 0.0), u: Vector3::y(), v: Vector3::z(), half_u: 50.0, half_v: 50.0 }
 }
 
 #[test]
@@ -37,14 +44,7 @@ fn plane_at_a_known_distance() {
     // camera at the origin looking along world +x; a wall at x = 3.25 m fills the view
     let camera = Camera::TUM_FR1;
     let pose = camera_pose(Vector3::zeros(), 0.0, 0.0, 0.0);
-    let wall = Shape::Rect {
-        centre: Point3::new(3.25, 0.0, 0.0),
-        u: Vector3::y(),
-        v: Vector3::z(),
-        half_u: 50.0,
-        half_v: 50.0,
-    };
-    let r = render(&scene(vec![wall]), &camera, &pose, 0.0, &Photometric::CLEAN, false, &mut rng());
+    let r = render_clean(vec![wall(3.25)], &pose);
     let max_err = r.depth_m.iter().map(|&d| (f64::from(d) - 3.25).abs()).fold(0.0, f64::max);
     assert!(max_err < 1e-6, "z-depth of a fronto-parallel plane must be its distance everywhere: {max_err}");
     // the 16-bit encoding at factor 5000 keeps it within 0.1 mm
@@ -54,21 +54,7 @@ fn plane_at_a_known_distance() {
     // the same plane seen from a camera yawed by 30°: depth follows the analytic formula
     let yaw = 30f64.to_radians();
     let pose = camera_pose(Vector3::zeros(), yaw, 0.0, 0.0);
-    let r = render(
-        &scene(vec![Shape::Rect {
-            centre: Point3::new(3.25, 0.0, 0.0),
-            u: Vector3::y(),
-            v: Vector3::z(),
-            half_u: 50.0,
-            half_v: 50.0,
-        }]),
-        &camera,
-        &pose,
-        0.0,
-        &Photometric::CLEAN,
-        false,
-        &mut rng(),
-    );
+    let r = render_clean(vec![wall(3.25)], &pose);
     for (v, u) in [(240usize, 320usize), (10, 5), (470, 630), (100, 500)] {
         // world ray of pixel (u, v): d = R·K⁻¹[u,v,1]; hit where x = 3.25 → z-depth = 3.25 / d.x
         let d = pose.rotation * camera.ray_dir(u as f64, v as f64);
@@ -83,15 +69,7 @@ fn sphere_points_lie_on_the_sphere() {
     let camera = Camera::TUM_FR1;
     let pose = camera_pose(Vector3::new(0.0, 0.0, 1.0), 0.0, 0.0, 0.0);
     let (centre, radius) = (Point3::new(2.5, 0.2, 1.1), 0.6);
-    let r = render(
-        &scene(vec![Shape::Sphere { centre, radius }]),
-        &camera,
-        &pose,
-        0.0,
-        &Photometric::CLEAN,
-        false,
-        &mut rng(),
-    );
+    let r = render_clean(vec![Shape::Sphere { centre, radius }], &pose);
     let mut hits = 0;
     for v in 0..480 {
         for u in 0..640 {
