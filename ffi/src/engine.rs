@@ -1,0 +1,514 @@
+//! `dfn_engine_*`: the engine handle.
+
+use std::ffi::{c_char, CStr};
+use std::fmt::Write as _;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use dfinenet_runtime::{
+    DepthOut, DepthPixels, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth,
+};
+
+use crate::status::*;
+use crate::types::*;
+
+/// Opaque engine handle. Create with `dfn_engine_new`, destroy with `dfn_engine_free`.
+/// One thread at a time may call functions on a handle.
+pub struct dfn_engine {
+    engine: Engine,
+    last_error: heapless::String<{ DFN_ERROR_MAX_LEN - 1 }>,
+    poisoned: bool,
+    #[cfg(test)]
+    panic_on_next_call: bool,
+}
+
+/// Writes as much of `args` as fits (error text is truncated, never allocated).
+fn set_message(dst: &mut heapless::String<{ DFN_ERROR_MAX_LEN - 1 }>, args: std::fmt::Arguments<'_>) {
+    struct Truncating<'a>(&'a mut heapless::String<{ DFN_ERROR_MAX_LEN - 1 }>);
+    impl std::fmt::Write for Truncating<'_> {
+        fn write_str(&mut self, s: &str) -> std::fmt::Result {
+            for c in s.chars() {
+                if self.0.push(c).is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        }
+    }
+    dst.clear();
+    let _ = Truncating(dst).write_fmt(args);
+}
+
+/// Copies `msg` NUL-terminated into `buf` (truncated to fit); nothing when `buf` is NULL.
+///
+/// # Safety
+/// `buf` is NULL or valid for `len` bytes.
+unsafe fn copy_message(msg: &str, buf: *mut c_char, len: usize) {
+    if buf.is_null() || len == 0 {
+        return;
+    }
+    let mut n = msg.len().min(len - 1);
+    while !msg.is_char_boundary(n) {
+        n -= 1;
+    }
+    // SAFETY: the caller guarantees `len` writable bytes at `buf`; n + 1 ≤ len.
+    unsafe {
+        std::ptr::copy_nonoverlapping(msg.as_ptr(), buf.cast::<u8>(), n);
+        *buf.add(n) = 0;
+    }
+}
+
+/// Runs `body` on the handle behind `engine`, catching panics (which poison the handle).
+///
+/// # Safety
+/// `engine` is NULL or a live handle from `dfn_engine_new`, used by one thread at a time.
+unsafe fn with_engine(engine: *mut dfn_engine, body: impl FnOnce(&mut dfn_engine) -> dfn_status) -> dfn_status {
+    if engine.is_null() {
+        return DFN_STATUS_NULL_ARGUMENT;
+    }
+    // SAFETY: non-null and live per the contract above.
+    let handle = unsafe { &mut *engine };
+    if handle.poisoned {
+        return DFN_STATUS_POISONED;
+    }
+    match catch_unwind(AssertUnwindSafe(|| {
+        #[cfg(test)]
+        if std::mem::take(&mut handle.panic_on_next_call) {
+            panic!("test-triggered panic");
+        }
+        body(handle)
+    })) {
+        Ok(status) => status,
+        Err(_) => {
+            // SAFETY: the handle outlives the call; the panicking closure no longer borrows it.
+            let handle = unsafe { &mut *engine };
+            handle.poisoned = true;
+            set_message(&mut handle.last_error, format_args!("a Rust panic was caught; the handle is poisoned"));
+            DFN_STATUS_PANIC
+        }
+    }
+}
+
+/// Fills `config` with defaults: ABI fields set, no model sources, workers pinned, 1 s gap
+/// limit, valid depth required.
+///
+/// # Safety
+/// `config` is NULL or points to writable memory for one `dfn_config`.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT` when `config` is NULL.
+///
+/// Real time: no allocation, bounded. Thread-safe.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_config_init(config: *mut dfn_config) -> dfn_status {
+    if config.is_null() {
+        return DFN_STATUS_NULL_ARGUMENT;
+    }
+    let value = dfn_config {
+        struct_size: std::mem::size_of::<dfn_config>() as u32,
+        abi_version: DFN_ABI_VERSION,
+        depth_model_path: std::ptr::null(),
+        pose_model_path: std::ptr::null(),
+        depth_model_data: std::ptr::null(),
+        depth_model_len: 0,
+        pose_model_data: std::ptr::null(),
+        pose_model_len: 0,
+        max_frame_gap_us: 1_000_000,
+        pin_workers: 1,
+        require_valid_depth: 1,
+        reserved: [0; 6],
+    };
+    // SAFETY: non-null; the caller guarantees a writable dfn_config.
+    unsafe { config.write(value) };
+    DFN_STATUS_OK
+}
+
+/// Model source from a path or from bytes.
+///
+/// # Safety
+/// `path` is NULL or a NUL-terminated string; `data` is NULL or valid for `len` bytes.
+unsafe fn model_source(
+    path: *const c_char,
+    data: *const u8,
+    len: usize,
+    what: &str,
+) -> Result<ModelSource, (dfn_status, String)> {
+    if !path.is_null() {
+        // SAFETY: NUL-terminated per the contract.
+        let p = unsafe { CStr::from_ptr(path) };
+        let p = p.to_str().map_err(|_| (DFN_STATUS_INVALID_ARGUMENT, format!("{what} model path is not UTF-8")))?;
+        return Ok(ModelSource::path(p));
+    }
+    if data.is_null() {
+        return Err((DFN_STATUS_NULL_ARGUMENT, format!("{what} model: neither a path nor data given")));
+    }
+    // SAFETY: `len` readable bytes at `data` per the contract; copied before returning.
+    Ok(ModelSource::bytes(unsafe { std::slice::from_raw_parts(data, len) }))
+}
+
+/// Loads and checks both graphs and creates every buffer and worker thread.
+///
+/// Each model comes from its path when the path is non-NULL, else from its bytes (copied;
+/// the caller may free them after the call).
+///
+/// # Safety
+/// `config` is NULL or a `dfn_config` filled by `dfn_config_init`, its strings NUL-terminated
+/// and its buffers valid for their lengths; `out_engine` is NULL or writable; `error_buf` is
+/// NULL or valid for `error_buf_len` bytes.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_ABI_MISMATCH`, `DFN_STATUS_INVALID_ARGUMENT`,
+/// `DFN_STATUS_MODEL_IO`, `DFN_STATUS_MODEL_INVALID`, `DFN_STATUS_MODEL_CONTRACT`,
+/// `DFN_STATUS_THREAD`, `DFN_STATUS_PANIC`. On failure the reason is copied into `error_buf`
+/// (NUL-terminated, truncated to fit) and `*out_engine` is left untouched.
+///
+/// Real time: NOT real-time: reads files, allocates, starts two threads. Thread-safe.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_engine_new(
+    config: *const dfn_config,
+    out_engine: *mut *mut dfn_engine,
+    error_buf: *mut c_char,
+    error_buf_len: usize,
+) -> dfn_status {
+    let fail = |status: dfn_status, msg: &str| {
+        // SAFETY: per the contract on error_buf.
+        unsafe { copy_message(msg, error_buf, error_buf_len) };
+        status
+    };
+    if config.is_null() {
+        return fail(DFN_STATUS_NULL_ARGUMENT, "config is NULL");
+    }
+    if out_engine.is_null() {
+        return fail(DFN_STATUS_NULL_ARGUMENT, "out_engine is NULL");
+    }
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: non-null; the caller guarantees a readable dfn_config. Read the size first.
+        let size = unsafe { std::ptr::addr_of!((*config).struct_size).read() };
+        if size as usize != std::mem::size_of::<dfn_config>() {
+            return Err((
+                DFN_STATUS_ABI_MISMATCH,
+                format!(
+                    "config.struct_size is {size}, this library's dfn_config is {}; call dfn_config_init",
+                    std::mem::size_of::<dfn_config>()
+                ),
+            ));
+        }
+        // SAFETY: the size matches: a whole dfn_config is readable.
+        let c = unsafe { config.read() };
+        if c.abi_version != DFN_ABI_VERSION {
+            return Err((
+                DFN_STATUS_ABI_MISMATCH,
+                format!("config.abi_version is {}, this library implements {DFN_ABI_VERSION}", c.abi_version),
+            ));
+        }
+        if c.pin_workers > 1 || c.require_valid_depth > 1 {
+            return Err((DFN_STATUS_INVALID_ARGUMENT, "pin_workers and require_valid_depth must be 0 or 1".into()));
+        }
+        // SAFETY: per the contract on the config's strings and buffers.
+        let depth = unsafe { model_source(c.depth_model_path, c.depth_model_data, c.depth_model_len, "depth")? };
+        // SAFETY: as above.
+        let pose = unsafe { model_source(c.pose_model_path, c.pose_model_data, c.pose_model_len, "pose")? };
+        let mut config = EngineConfig::new(depth, pose);
+        config.pin_workers = c.pin_workers == 1;
+        config.require_valid_depth = c.require_valid_depth == 1;
+        config.max_frame_gap_us = (c.max_frame_gap_us > 0).then_some(c.max_frame_gap_us);
+        Engine::new(config).map_err(|e| (status_of(&e), e.to_string()))
+    }));
+    match result {
+        Ok(Ok(engine)) => {
+            let handle = Box::new(dfn_engine {
+                engine,
+                last_error: heapless::String::new(),
+                poisoned: false,
+                #[cfg(test)]
+                panic_on_next_call: false,
+            });
+            // SAFETY: non-null and writable per the contract.
+            unsafe { out_engine.write(Box::into_raw(handle)) };
+            DFN_STATUS_OK
+        }
+        Ok(Err((status, msg))) => fail(status, &msg),
+        Err(_) => fail(DFN_STATUS_PANIC, "a Rust panic was caught while creating the engine"),
+    }
+}
+
+/// Destroys the engine: joins its worker threads and frees its memory. NULL is a no-op.
+///
+/// # Safety
+/// `engine` is NULL or a live handle; it must not be used afterwards.
+///
+/// Real time: NOT real-time (joins threads, frees memory).
+#[no_mangle]
+pub unsafe extern "C" fn dfn_engine_free(engine: *mut dfn_engine) {
+    if engine.is_null() {
+        return;
+    }
+    // SAFETY: a live handle from Box::into_raw, freed once.
+    let handle = unsafe { Box::from_raw(engine) };
+    let _ = catch_unwind(AssertUnwindSafe(move || drop(handle)));
+}
+
+/// The depth output resolution W×H (the length `dfn_depth_out.model_res` must have is W·H).
+///
+/// # Safety
+/// `engine` is NULL or a live handle; `width`, `height` NULL or writable.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
+///
+/// Real time: no allocation, bounded.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_engine_model_size(
+    engine: *mut dfn_engine,
+    width: *mut u32,
+    height: *mut u32,
+) -> dfn_status {
+    if width.is_null() || height.is_null() {
+        return DFN_STATUS_NULL_ARGUMENT;
+    }
+    // SAFETY: per the contract.
+    unsafe {
+        with_engine(engine, |h| {
+            let (w, hh) = h.engine.depth_size();
+            width.write(w);
+            height.write(hh);
+            DFN_STATUS_OK
+        })
+    }
+}
+
+/// Builds a runtime frame view over the C frame's buffers.
+///
+/// # Safety
+/// The frame's pointers are valid for their stated lengths for the lifetime `'a`.
+unsafe fn frame_view<'a>(f: &dfn_frame) -> Result<Frame<'a>, (dfn_status, &'static str)> {
+    if f.rgb.is_null() {
+        return Err((DFN_STATUS_NULL_ARGUMENT, "frame.rgb is NULL"));
+    }
+    if f.depth.is_null() {
+        return Err((DFN_STATUS_NULL_ARGUMENT, "frame.depth is NULL"));
+    }
+    // SAFETY: per the contract: rgb_len readable bytes.
+    let rgb = unsafe { std::slice::from_raw_parts(f.rgb, f.rgb_len) };
+    let pixels = match f.depth_format {
+        // SAFETY: per the contract: depth_len readable, aligned samples of the stated type.
+        DFN_DEPTH_U16 => DepthPixels::U16 {
+            data: unsafe { std::slice::from_raw_parts(f.depth.cast::<u16>(), f.depth_len) },
+            scale: f.depth_scale,
+        },
+        // SAFETY: as above.
+        DFN_DEPTH_F32 => {
+            DepthPixels::F32Metres { data: unsafe { std::slice::from_raw_parts(f.depth.cast::<f32>(), f.depth_len) } }
+        }
+        _ => {
+            return Err((DFN_STATUS_INVALID_ARGUMENT, "frame.depth_format is neither DFN_DEPTH_U16 nor DFN_DEPTH_F32"))
+        }
+    };
+    let align_ok = match f.depth_format {
+        DFN_DEPTH_U16 => f.depth.cast::<u16>().is_aligned(),
+        _ => f.depth.cast::<f32>().is_aligned(),
+    };
+    if !align_ok {
+        return Err((DFN_STATUS_INVALID_ARGUMENT, "frame.depth is not aligned for its sample type"));
+    }
+    Ok(Frame {
+        timestamp_us: f.timestamp_us,
+        rgb: RgbImage { data: rgb, width: f.width, height: f.height, stride_bytes: f.rgb_stride_bytes },
+        depth: SparseDepth { pixels, width: f.width, height: f.height, stride_px: f.depth_stride_px },
+        intrinsics: Intrinsics { fx_px: f.fx_px, fy_px: f.fy_px, cx_px: f.cx_px, cy_px: f.cy_px },
+    })
+}
+
+/// Runs both graphs on `frame`: depth into `depth_out`, poses and timings into `result`.
+///
+/// On any error nothing is written to `result`, the engine's state (previous frame,
+/// trajectory, timestamps) is unchanged and the next good frame is processed; the reason is
+/// available from `dfn_engine_last_error`.
+///
+/// # Safety
+/// `engine` is NULL or a live handle; `frame`, `depth_out`, `result` NULL or valid; the
+/// frame's and depth_out's buffers valid for their stated lengths during the call.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_INVALID_ARGUMENT`, `DFN_STATUS_FRAME_SIZE`,
+/// `DFN_STATUS_FRAME_STRIDE`, `DFN_STATUS_FRAME_BUFFER`, `DFN_STATUS_DEPTH_SCALE`,
+/// `DFN_STATUS_DEPTH_SIZE_MISMATCH`, `DFN_STATUS_INTRINSICS`, `DFN_STATUS_TIMESTAMP`,
+/// `DFN_STATUS_NO_VALID_DEPTH`, `DFN_STATUS_OUTPUT_SIZE`, `DFN_STATUS_INFERENCE`,
+/// `DFN_STATUS_PANIC`, `DFN_STATUS_POISONED`.
+///
+/// Real time: no allocation in DFineNet's code, no thread creation; blocks until both worker
+/// threads finish (bounded by the graphs' run time). tract's own per-op allocations remain
+/// until the fixed-memory work lands (README). One thread at a time per handle.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_engine_process(
+    engine: *mut dfn_engine,
+    frame: *const dfn_frame,
+    depth_out: *const dfn_depth_out,
+    result: *mut dfn_frame_result,
+) -> dfn_status {
+    // SAFETY: per the contract.
+    unsafe {
+        with_engine(engine, |h| {
+            let refuse = |h: &mut dfn_engine, status: dfn_status, msg: &str| {
+                set_message(&mut h.last_error, format_args!("{msg}"));
+                status
+            };
+            if frame.is_null() {
+                return refuse(h, DFN_STATUS_NULL_ARGUMENT, "frame is NULL");
+            }
+            if depth_out.is_null() {
+                return refuse(h, DFN_STATUS_NULL_ARGUMENT, "depth_out is NULL");
+            }
+            if result.is_null() {
+                return refuse(h, DFN_STATUS_NULL_ARGUMENT, "result is NULL");
+            }
+            let (f, out) = (&*frame, &*depth_out);
+            if out.model_res.is_null() {
+                return refuse(h, DFN_STATUS_NULL_ARGUMENT, "depth_out.model_res is NULL");
+            }
+            let view = match frame_view(f) {
+                Ok(v) => v,
+                Err((status, msg)) => return refuse(h, status, msg),
+            };
+            // SAFETY: per the contract on depth_out's buffers.
+            let model_res = std::slice::from_raw_parts_mut(out.model_res, out.model_res_len);
+            let sensor_res =
+                (!out.sensor_res.is_null()).then(|| std::slice::from_raw_parts_mut(out.sensor_res, out.sensor_res_len));
+            match h.engine.process(&view, &mut DepthOut { model_res, sensor_res }) {
+                Ok(r) => {
+                    result.write((&r).into());
+                    DFN_STATUS_OK
+                }
+                Err(e) => {
+                    set_message(&mut h.last_error, format_args!("{e}"));
+                    status_of(&e)
+                }
+            }
+        })
+    }
+}
+
+/// Starts over: previous frame and timestamps forgotten, trajectory back to identity.
+///
+/// # Safety
+/// `engine` is NULL or a live handle.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
+///
+/// Real time: no allocation, bounded.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_engine_reset(engine: *mut dfn_engine) -> dfn_status {
+    // SAFETY: per the contract.
+    unsafe {
+        with_engine(engine, |h| {
+            h.engine.reset();
+            DFN_STATUS_OK
+        })
+    }
+}
+
+/// Forgets the previous frame (e.g. after a camera gap): the next frame gets an identity
+/// relative pose and chains from the current world pose.
+///
+/// # Safety
+/// `engine` is NULL or a live handle.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
+///
+/// Real time: no allocation, bounded.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_engine_drop_previous(engine: *mut dfn_engine) -> dfn_status {
+    // SAFETY: per the contract.
+    unsafe {
+        with_engine(engine, |h| {
+            h.engine.drop_previous_frame();
+            DFN_STATUS_OK
+        })
+    }
+}
+
+/// Copies the message of the last failed call on this handle (NUL-terminated; empty when
+/// none) into `buf`, and its length without the NUL into `*out_len`.
+///
+/// # Safety
+/// `engine` is NULL or a live handle; `buf` NULL or valid for `buf_len` bytes; `out_len`
+/// NULL or writable.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT`; `DFN_STATUS_BUFFER_TOO_SMALL` when the message and its NUL do
+/// not fit (nothing written; `DFN_ERROR_MAX_LEN` bytes always suffice). Works on a poisoned
+/// handle too, so the panic's message can be read.
+///
+/// Real time: no allocation, bounded.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_engine_last_error(
+    engine: *const dfn_engine,
+    buf: *mut c_char,
+    buf_len: usize,
+    out_len: *mut usize,
+) -> dfn_status {
+    if engine.is_null() || buf.is_null() || out_len.is_null() {
+        return DFN_STATUS_NULL_ARGUMENT;
+    }
+    // SAFETY: a live handle per the contract; only read.
+    let msg = unsafe { &(*engine).last_error };
+    if msg.len() + 1 > buf_len {
+        return DFN_STATUS_BUFFER_TOO_SMALL;
+    }
+    // SAFETY: buf_len ≥ len + 1 writable bytes; out_len writable.
+    unsafe {
+        copy_message(msg, buf, buf_len);
+        out_len.write(msg.len());
+    }
+    DFN_STATUS_OK
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Arms the test-only panic hook: the next call on the handle panics inside the guard.
+    pub(crate) fn arm_panic(engine: *mut dfn_engine) {
+        unsafe { (*engine).panic_on_next_call = true };
+    }
+
+    fn fixture(name: &str) -> std::ffi::CString {
+        std::ffi::CString::new(dfinenet_tests::model(name).to_str().unwrap()).unwrap()
+    }
+
+    #[test]
+    fn a_panic_returns_panic_then_poisoned_and_last_error_says_so() {
+        let (d, p) = (fixture("depth.onnx"), fixture("pose.onnx"));
+        let mut config = std::mem::MaybeUninit::<dfn_config>::uninit();
+        unsafe {
+            assert_eq!(dfn_config_init(config.as_mut_ptr()), DFN_STATUS_OK);
+            let mut config = config.assume_init();
+            config.depth_model_path = d.as_ptr();
+            config.pose_model_path = p.as_ptr();
+            config.pin_workers = 0;
+            let mut engine = std::ptr::null_mut();
+            assert_eq!(dfn_engine_new(&config, &mut engine, std::ptr::null_mut(), 0), DFN_STATUS_OK);
+            arm_panic(engine);
+            assert_eq!(dfn_engine_reset(engine), DFN_STATUS_PANIC);
+            assert_eq!(dfn_engine_reset(engine), DFN_STATUS_POISONED);
+            let (mut w, mut h) = (0, 0);
+            assert_eq!(dfn_engine_model_size(engine, &mut w, &mut h), DFN_STATUS_POISONED);
+            let mut buf = [0 as c_char; DFN_ERROR_MAX_LEN];
+            let mut len = 0;
+            assert_eq!(dfn_engine_last_error(engine, buf.as_mut_ptr(), buf.len(), &mut len), DFN_STATUS_OK);
+            assert!(CStr::from_ptr(buf.as_ptr()).to_str().unwrap().contains("panic"));
+            dfn_engine_free(engine);
+        }
+    }
+
+    #[test]
+    fn messages_are_truncated_at_char_boundaries() {
+        let mut s = heapless::String::<{ DFN_ERROR_MAX_LEN - 1 }>::new();
+        set_message(&mut s, format_args!("{}", "é".repeat(600)));
+        assert_eq!(s.len(), DFN_ERROR_MAX_LEN - 2); // 255 two-byte chars
+        let mut buf = [1 as c_char; 4];
+        unsafe { copy_message("aé", buf.as_mut_ptr(), 3) };
+        assert_eq!(buf[..2], [b'a' as c_char, 0]);
+    }
+}

@@ -1,0 +1,216 @@
+//! `#[repr(C)]` structs of the C ABI, and their conversion to and from the runtime's types.
+
+use std::ffi::c_char;
+
+use dfinenet_runtime::nalgebra::Isometry3;
+use dfinenet_runtime::pose::{quaternion_xyzw, to_row_major};
+use dfinenet_runtime::{FrameResult, StageTimings};
+
+/// Version of the C ABI (structs and function signatures). Bumped on any incompatible change.
+pub const DFN_ABI_VERSION: u32 = 1;
+/// Bytes `dfn_engine_last_error` may need, terminating NUL included.
+pub const DFN_ERROR_MAX_LEN: usize = 512;
+
+/// Depth samples are `uint16_t`, `depth_m = raw / depth_scale` (TUM 5000, KITTI 256); 0 = missing.
+pub const DFN_DEPTH_U16: u32 = 1;
+/// Depth samples are `float` metres; 0, NaN, ±inf and negative values are missing.
+pub const DFN_DEPTH_F32: u32 = 2;
+
+/// No previous frame (first frame, after reset or drop): relative pose is identity.
+pub const DFN_FLAG_NO_PREVIOUS_FRAME: u32 = 1;
+/// The previous frame was dropped because of a time gap above `max_frame_gap_us`.
+pub const DFN_FLAG_TIME_GAP: u32 = 2;
+/// Some depth samples were NaN, ±inf or negative and were treated as missing.
+pub const DFN_FLAG_REJECTED_DEPTH: u32 = 4;
+/// No valid depth sample: depth from RGB alone (only with `require_valid_depth = 0`).
+pub const DFN_FLAG_NO_VALID_DEPTH: u32 = 8;
+
+/// How to build an engine. Fill with `dfn_config_init`, then set the model sources.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct dfn_config {
+    /// `sizeof(dfn_config)`, set by `dfn_config_init`; checked by `dfn_engine_new`.
+    pub struct_size: u32,
+    /// `DFN_ABI_VERSION` of the header the caller was compiled with; set by `dfn_config_init`.
+    pub abi_version: u32,
+    /// Depth graph file (NUL-terminated path), or NULL to load from `depth_model_data`.
+    pub depth_model_path: *const c_char,
+    /// Pose graph file, or NULL to load from `pose_model_data`.
+    pub pose_model_path: *const c_char,
+    /// Depth graph ONNX bytes (used when `depth_model_path` is NULL); copied by `dfn_engine_new`.
+    pub depth_model_data: *const u8,
+    /// Length of `depth_model_data`, bytes.
+    pub depth_model_len: usize,
+    /// Pose graph ONNX bytes (used when `pose_model_path` is NULL); copied by `dfn_engine_new`.
+    pub pose_model_data: *const u8,
+    /// Length of `pose_model_data`, bytes.
+    pub pose_model_len: usize,
+    /// A gap between frames above this drops the previous frame; 0 = never. Default 1 000 000 µs.
+    pub max_frame_gap_us: u64,
+    /// 1: pin the two worker threads to the first two cores (default); 0: leave them to the OS.
+    pub pin_workers: u8,
+    /// 1: refuse frames without valid depth (default); 0: run them on RGB alone, flagged.
+    pub require_valid_depth: u8,
+    /// Reserved, zero.
+    pub reserved: [u8; 6],
+}
+
+/// One camera frame. Pointers are borrowed for the duration of the call only.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct dfn_frame {
+    /// Capture time, µs on a monotonic clock; must increase from frame to frame.
+    pub timestamp_us: u64,
+    /// Interleaved RGB8, rows `rgb_stride_bytes` apart.
+    pub rgb: *const u8,
+    /// Bytes readable at `rgb`.
+    pub rgb_len: usize,
+    /// Distance between row starts, bytes (≥ 3·width).
+    pub rgb_stride_bytes: usize,
+    /// Image width, pixels (RGB and depth).
+    pub width: u32,
+    /// Image height, pixels (RGB and depth).
+    pub height: u32,
+    /// `DFN_DEPTH_U16` or `DFN_DEPTH_F32`.
+    pub depth_format: u32,
+    /// u16 raw units per metre (`DFN_DEPTH_U16` only).
+    pub depth_scale: f32,
+    /// Depth samples registered to the RGB image (`uint16_t*` or `float*` per `depth_format`).
+    pub depth: *const core::ffi::c_void,
+    /// Samples readable at `depth` (elements, not bytes).
+    pub depth_len: usize,
+    /// Distance between row starts, samples (≥ width).
+    pub depth_stride_px: usize,
+    /// Focal length x, pixels of this image.
+    pub fx_px: f64,
+    /// Focal length y, pixels.
+    pub fy_px: f64,
+    /// Principal point x, pixels.
+    pub cx_px: f64,
+    /// Principal point y, pixels.
+    pub cy_px: f64,
+}
+
+/// Where depth goes (metres, row-major, tightly packed). Caller-owned.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct dfn_depth_out {
+    /// Depth at model resolution: exactly W·H floats (`dfn_engine_model_size`). Required.
+    pub model_res: *mut f32,
+    /// Length of `model_res`, floats.
+    pub model_res_len: usize,
+    /// Depth at the frame's resolution (width·height floats), or NULL for none.
+    pub sensor_res: *mut f32,
+    /// Length of `sensor_res`, floats.
+    pub sensor_res_len: usize,
+}
+
+/// A rigid transform in three forms.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct dfn_pose {
+    /// 4×4 homogeneous matrix, row-major: `m[row*4 + col]`.
+    pub matrix_row_major: [f64; 16],
+    /// Translation, metres.
+    pub translation_m: [f64; 3],
+    /// Rotation as a unit quaternion `[qx, qy, qz, qw]` (scalar LAST, as TUM), `qw ≥ 0`.
+    pub quaternion_xyzw: [f64; 4],
+}
+
+impl From<&Isometry3<f64>> for dfn_pose {
+    fn from(p: &Isometry3<f64>) -> Self {
+        let t = p.translation.vector;
+        Self { matrix_row_major: to_row_major(p), translation_m: [t.x, t.y, t.z], quaternion_xyzw: quaternion_xyzw(p) }
+    }
+}
+
+/// Stage wall times of one frame, µs (saturating).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct dfn_timings {
+    /// Checks, resampling, normalisation.
+    pub preprocess_us: u32,
+    /// Depth graph run.
+    pub depth_graph_us: u32,
+    /// Pose graph run (0 without a previous frame).
+    pub pose_graph_us: u32,
+    /// Depth copy/resampling and pose chaining.
+    pub postprocess_us: u32,
+    /// The whole call.
+    pub total_us: u32,
+}
+
+fn micros(d: std::time::Duration) -> u32 {
+    u32::try_from(d.as_micros()).unwrap_or(u32::MAX)
+}
+
+impl From<&StageTimings> for dfn_timings {
+    fn from(t: &StageTimings) -> Self {
+        Self {
+            preprocess_us: micros(t.preprocess),
+            depth_graph_us: micros(t.depth_graph),
+            pose_graph_us: micros(t.pose_graph),
+            postprocess_us: micros(t.postprocess),
+            total_us: micros(t.total),
+        }
+    }
+}
+
+/// What `dfn_engine_process` returns besides depth.
+///
+/// Pose convention: `prev_from_current` = T_prev←cur maps points from the current camera
+/// frame into the previous one; `world_from_current` = T_world←cur, chained as
+/// T_w←k = T_w←(k−1)·T_(k−1)←k; camera frame x right, y down, z forward.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct dfn_frame_result {
+    /// Frames accepted since creation or reset, this one included.
+    pub seq: u64,
+    /// The frame's timestamp, µs.
+    pub timestamp_us: u64,
+    /// T_prev←cur.
+    pub prev_from_current: dfn_pose,
+    /// T_world←cur.
+    pub world_from_current: dfn_pose,
+    /// The pose graph's raw `[tx, ty, tz, rx, ry, rz]` (m, rad); zeros without a previous frame.
+    pub pose_vec6: [f32; 6],
+    /// `DFN_FLAG_*` bits.
+    pub flags: u32,
+    /// Valid depth samples in the input.
+    pub valid_depth_px: u32,
+    /// Input samples rejected as NaN, ±inf or negative.
+    pub rejected_depth_px: u32,
+    /// Non-zero pixels of the sparse input at model resolution.
+    pub model_valid_depth_px: u32,
+    /// Stage timings.
+    pub timings: dfn_timings,
+    /// Zero; makes the padding explicit so that every byte of the struct is defined.
+    pub reserved: u32,
+}
+
+impl From<&FrameResult> for dfn_frame_result {
+    fn from(r: &FrameResult) -> Self {
+        Self {
+            seq: r.seq,
+            timestamp_us: r.timestamp_us,
+            prev_from_current: (&r.prev_from_current).into(),
+            world_from_current: (&r.world_from_current).into(),
+            pose_vec6: r.pose_vec6,
+            flags: r.flags.0,
+            valid_depth_px: r.valid_depth_px,
+            rejected_depth_px: r.rejected_depth_px,
+            model_valid_depth_px: r.model_valid_depth_px,
+            timings: (&r.timings).into(),
+            reserved: 0,
+        }
+    }
+}
+
+// The same sizes are asserted with _Static_assert in tests/c/dfinenet_roundtrip.c.
+const _: () = {
+    assert!(std::mem::size_of::<dfn_config>() == 72);
+    assert!(std::mem::size_of::<dfn_frame>() == 104);
+    assert!(std::mem::size_of::<dfn_depth_out>() == 32);
+    assert!(std::mem::size_of::<dfn_pose>() == 184);
+    assert!(std::mem::size_of::<dfn_frame_result>() == 448);
+};

@@ -1,0 +1,199 @@
+//! The C surface, from C: real C11 and C++17 programs built against libdfinenet.a with the
+//! link line rustc prints (`--print native-static-libs`), run on the fixture models, and
+//! compared with the Rust API's results for the same frames; the header alone, and in two
+//! translation units; the same program under AddressSanitizer + UBSan and under valgrind.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use dfinenet::{dfn_frame_result, DFN_FLAG_NO_PREVIOUS_FRAME};
+use dfinenet_runtime::pose::{quaternion_xyzw, to_row_major};
+use dfinenet_runtime::DepthOut;
+use dfinenet_tests::{fixture_engine, fixtures_dir, model, Reference};
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn run(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().unwrap_or_else(|e| panic!("{cmd:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed ({}):\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Builds libdfinenet.a (same profile as this test) and returns it with the native libraries
+/// a static Rust library needs, as rustc reports them.
+fn static_library() -> (PathBuf, Vec<String>) {
+    let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| workspace().join("target"));
+    let release = !cfg!(debug_assertions);
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut build = Command::new(cargo);
+    build
+        .current_dir(workspace())
+        .args(["build", "--locked", "-q", "-p", "dfinenet-ffi", "--lib"])
+        .env("CARGO_TARGET_DIR", &target);
+    if release {
+        build.arg("--release");
+    }
+    run(&mut build);
+    let lib = target.join(if release { "release" } else { "debug" }).join("libdfinenet.a");
+    assert!(lib.exists(), "{} not built", lib.display());
+    // The native libraries of a Rust staticlib come from std and are the same for every
+    // staticlib on a target; ask rustc for them on an empty one.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("empty.rs"), "").unwrap();
+    let out = run(Command::new("rustc").current_dir(dir.path()).args([
+        "--crate-type",
+        "staticlib",
+        "--print",
+        "native-static-libs",
+        "empty.rs",
+    ]));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let line = stderr
+        .lines()
+        .find_map(|l| l.split("native-static-libs:").nth(1))
+        .expect("rustc printed no native-static-libs");
+    (lib, line.split_whitespace().map(str::to_owned).collect())
+}
+
+const WARNINGS: [&str; 4] = ["-Wall", "-Wextra", "-Wpedantic", "-Werror"];
+
+fn compile(compiler: &str, std: &str, sources: &[&str], extra: &[&str], out: &Path, lib: &(PathBuf, Vec<String>)) {
+    let mut cmd = Command::new(compiler);
+    cmd.arg(format!("-std={std}")).args(WARNINGS).arg("-I").arg(workspace().join("include"));
+    if compiler == "g++" {
+        cmd.args(["-x", "c++"]);
+    }
+    for s in sources {
+        cmd.arg(workspace().join("tests/c").join(s));
+    }
+    if compiler == "g++" {
+        cmd.args(["-x", "none"]);
+    }
+    cmd.args(extra).arg(&lib.0).args(&lib.1).arg("-o").arg(out);
+    run(&mut cmd);
+}
+
+fn program_args(out_file: &Path) -> Vec<String> {
+    let r = Reference::load();
+    let reference = fixtures_dir().join("reference");
+    let p = |name: &str| reference.join(name).display().to_string();
+    vec![
+        model("depth.onnx").display().to_string(),
+        model("pose.onnx").display().to_string(),
+        r.width.to_string(),
+        r.height.to_string(),
+        r.depth_scale.to_string(),
+        p("frame0_rgb.u8"),
+        p("frame0_depth.u16le"),
+        p("frame1_rgb.u8"),
+        p("frame1_depth.u16le"),
+        out_file.display().to_string(),
+    ]
+}
+
+/// What the C program wrote: per frame, depth and the result struct.
+fn read_output(path: &Path, n: usize) -> Vec<(Vec<f32>, dfn_frame_result)> {
+    let bytes = std::fs::read(path).unwrap();
+    let per_frame = 4 * n + std::mem::size_of::<dfn_frame_result>();
+    assert_eq!(bytes.len(), 2 * per_frame);
+    bytes
+        .chunks_exact(per_frame)
+        .map(|chunk| {
+            let depth = chunk[..4 * n].chunks_exact(4).map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]])).collect();
+            // SAFETY: the C program wrote a dfn_frame_result of this layout (sizes asserted on both sides).
+            let result = unsafe { std::ptr::read_unaligned(chunk[4 * n..].as_ptr().cast::<dfn_frame_result>()) };
+            (depth, result)
+        })
+        .collect()
+}
+
+/// The C program's output equals the Rust API's, bit for bit.
+fn check_against_rust(outputs: &[(Vec<f32>, dfn_frame_result)]) {
+    let reference = Reference::load();
+    let mut engine = fixture_engine();
+    for (k, (c_depth, c_result)) in outputs.iter().enumerate() {
+        let mut depth = vec![0.0f32; c_depth.len()];
+        let r = engine.process(&reference.frame(k), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+        assert_eq!(&depth, c_depth, "frame {k}: depth through the C API differs");
+        assert_eq!(c_result.seq, r.seq);
+        assert_eq!(c_result.pose_vec6, r.pose_vec6);
+        assert_eq!(c_result.prev_from_current.matrix_row_major, to_row_major(&r.prev_from_current));
+        assert_eq!(c_result.world_from_current.matrix_row_major, to_row_major(&r.world_from_current));
+        assert_eq!(c_result.world_from_current.quaternion_xyzw, quaternion_xyzw(&r.world_from_current));
+        assert_eq!(c_result.flags & DFN_FLAG_NO_PREVIOUS_FRAME != 0, k == 0);
+        assert_eq!(
+            (c_result.valid_depth_px, c_result.model_valid_depth_px),
+            (r.valid_depth_px, r.model_valid_depth_px)
+        );
+    }
+}
+
+#[test]
+fn c_and_cpp_programs_match_the_rust_api_and_pass_sanitizers_and_valgrind() {
+    let lib = static_library();
+    let dir = tempfile::tempdir().unwrap();
+    let n = {
+        let r = Reference::load();
+        (r.width * r.height) as usize
+    };
+    // (compiler, standard, source, extra flags): the C program as C11, the same source as
+    // C++17, a C++17 program of its own (RAII), and the C program under ASan + UBSan
+    let variants: [(&str, &str, &str, &[&str]); 4] = [
+        ("gcc", "c11", "dfinenet_roundtrip.c", &[]),
+        ("g++", "c++17", "dfinenet_roundtrip.c", &[]),
+        ("g++", "c++17", "dfinenet_raii.cpp", &[]),
+        (
+            "gcc",
+            "c11",
+            "dfinenet_roundtrip.c",
+            &["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all", "-g"],
+        ),
+    ];
+    for (i, (compiler, std, source, extra)) in variants.iter().enumerate() {
+        let exe = dir.path().join(format!("roundtrip_{i}"));
+        compile(compiler, std, &[source], extra, &exe, &lib);
+        let out_file = dir.path().join(format!("out_{i}.bin"));
+        let output = run(Command::new(&exe)
+            .args(program_args(&out_file))
+            .env("ASAN_OPTIONS", "detect_leaks=1:abort_on_error=0"));
+        assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "ok", "{compiler} -std={std} {source} {extra:?}");
+        check_against_rust(&read_output(&out_file, n));
+    }
+
+    // valgrind: any memory error or definite/indirect leak fails the run
+    let exe = dir.path().join("roundtrip_0");
+    let out_file = dir.path().join("out_valgrind.bin");
+    let output = run(Command::new("valgrind")
+        .args(["--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect", "--quiet"])
+        .arg(&exe)
+        .args(program_args(&out_file)));
+    assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "ok");
+    check_against_rust(&read_output(&out_file, n));
+}
+
+#[test]
+fn the_header_stands_alone_and_links_from_two_translation_units() {
+    let lib = static_library();
+    let dir = tempfile::tempdir().unwrap();
+    for (compiler, std) in [("gcc", "c11"), ("g++", "c++17")] {
+        let obj = dir.path().join(format!("header_only_{compiler}.o"));
+        let mut cmd = Command::new(compiler);
+        cmd.arg(format!("-std={std}")).args(WARNINGS).arg("-I").arg(workspace().join("include"));
+        if compiler == "g++" {
+            cmd.args(["-x", "c++"]);
+        }
+        run(cmd.arg("-c").arg(workspace().join("tests/c/header_only.c")).arg("-o").arg(&obj));
+        let exe = dir.path().join(format!("twice_{compiler}"));
+        compile(compiler, std, &["twice_a.c", "twice_b.c"], &[], &exe, &lib);
+        let out = run(&mut Command::new(&exe));
+        assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), env!("CARGO_PKG_VERSION"));
+    }
+}
