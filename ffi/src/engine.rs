@@ -103,7 +103,7 @@ pub unsafe extern "C" fn dfn_config_init(config: *mut dfn_config) -> dfn_status 
     if config.is_null() {
         return DFN_STATUS_NULL_ARGUMENT;
     }
-    let value = dfn_config {
+    let value = || dfn_config {
         struct_size: std::mem::size_of::<dfn_config>() as u32,
         abi_version: DFN_ABI_VERSION,
         depth_model_path: std::ptr::null(),
@@ -117,9 +117,13 @@ pub unsafe extern "C" fn dfn_config_init(config: *mut dfn_config) -> dfn_status 
         require_valid_depth: 1,
         reserved: [0; 6],
     };
-    // SAFETY: non-null; the caller guarantees a writable dfn_config.
-    unsafe { config.write(value) };
-    DFN_STATUS_OK
+    // Guarded like every other entry point, although nothing here can panic.
+    catch_unwind(|| {
+        // SAFETY: non-null; the caller guarantees a writable dfn_config.
+        unsafe { config.write(value()) };
+        DFN_STATUS_OK
+    })
+    .unwrap_or(DFN_STATUS_PANIC)
 }
 
 /// Model source from a path or from bytes.
@@ -451,17 +455,20 @@ pub unsafe extern "C" fn dfn_engine_last_error(
     if engine.is_null() || buf.is_null() || out_len.is_null() {
         return DFN_STATUS_NULL_ARGUMENT;
     }
-    // SAFETY: a live handle per the contract; only read.
-    let msg = unsafe { &(*engine).last_error };
-    if msg.len() + 1 > buf_len {
-        return DFN_STATUS_BUFFER_TOO_SMALL;
-    }
-    // SAFETY: buf_len ≥ len + 1 writable bytes; out_len writable.
-    unsafe {
-        copy_message(msg, buf, buf_len);
-        out_len.write(msg.len());
-    }
-    DFN_STATUS_OK
+    catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: a live handle per the contract; only read.
+        let msg = unsafe { &(*engine).last_error };
+        if msg.len() + 1 > buf_len {
+            return DFN_STATUS_BUFFER_TOO_SMALL;
+        }
+        // SAFETY: buf_len ≥ len + 1 writable bytes; out_len writable.
+        unsafe {
+            copy_message(msg, buf, buf_len);
+            out_len.write(msg.len());
+        }
+        DFN_STATUS_OK
+    }))
+    .unwrap_or(DFN_STATUS_PANIC)
 }
 
 #[cfg(test)]
