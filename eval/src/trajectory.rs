@@ -1,0 +1,188 @@
+//! Trajectory metrics: ATE after a rigid alignment and RPE over consecutive frames,
+//! defined as the `evo` package computes `evo_ape --align` (translation part) and
+//! `evo_rpe --delta 1` so the two can be cross-checked.
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, SVD};
+
+/// A timestamped pose `T_world←cam`.
+pub type Stamped = (f64, Isometry3<f64>);
+
+/// Trajectory problems.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrajectoryError {
+    /// Fewer than the needed matched poses.
+    #[error("only {found} poses matched by timestamp (within {max_dt} s); need at least {needed}")]
+    TooFewMatches {
+        /// Matched pairs.
+        found: usize,
+        /// Needed.
+        needed: usize,
+        /// Tolerance used.
+        max_dt: f64,
+    },
+}
+
+/// Pairs poses of `reference` and `estimate` whose timestamps differ by at most `max_dt`
+/// seconds (each used once, nearest first), in time order. evo's default is 0.01 s.
+pub fn associate(reference: &[Stamped], estimate: &[Stamped], max_dt: f64) -> Vec<(Isometry3<f64>, Isometry3<f64>)> {
+    let mut est: Vec<&Stamped> = estimate.iter().collect();
+    est.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut pairs = Vec::new();
+    let mut used = vec![false; est.len()];
+    for (t, r) in reference {
+        let start = est.partition_point(|(te, _)| *te < t - max_dt);
+        let best = (start..est.len())
+            .take_while(|&j| est[j].0 <= t + max_dt)
+            .filter(|&j| !used[j])
+            .min_by(|&a, &b| (est[a].0 - t).abs().total_cmp(&(est[b].0 - t).abs()));
+        if let Some(j) = best {
+            used[j] = true;
+            pairs.push((*r, est[j].1));
+        }
+    }
+    pairs
+}
+
+/// The rigid transform (no scale) that best maps `from` onto `to` in the least-squares
+/// sense (Umeyama 1991 with the scale fixed to 1; Horn's closed form).
+pub fn align_rigid(from: &[Point3<f64>], to: &[Point3<f64>]) -> Isometry3<f64> {
+    let n = from.len().min(to.len()).max(1) as f64;
+    let mean = |ps: &[Point3<f64>]| ps.iter().fold(Vector3::zeros(), |acc, p| acc + p.coords) / n;
+    let (mf, mt) = (mean(from), mean(to));
+    let mut cov = Matrix3::zeros();
+    for (f, t) in from.iter().zip(to) {
+        cov += (t.coords - mt) * (f.coords - mf).transpose();
+    }
+    cov /= n;
+    let svd = SVD::new(cov, true, true);
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return Isometry3::identity();
+    };
+    let mut s = Matrix3::identity();
+    if (u * v_t).determinant() < 0.0 {
+        s[(2, 2)] = -1.0; // a reflection is not a rotation
+    }
+    let r = Rotation3::from_matrix_unchecked(u * s * v_t);
+    let t = mt - r * mf;
+    Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_rotation_matrix(&r))
+}
+
+/// Summary statistics of per-pose errors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorStats {
+    /// Root mean square.
+    pub rmse: f64,
+    /// Mean.
+    pub mean: f64,
+    /// Median.
+    pub median: f64,
+    /// Maximum.
+    pub max: f64,
+    /// Number of errors.
+    pub count: usize,
+}
+
+impl ErrorStats {
+    fn of(mut errors: Vec<f64>) -> Self {
+        let count = errors.len();
+        let k = count.max(1) as f64;
+        let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / k).sqrt();
+        let mean = errors.iter().sum::<f64>() / k;
+        errors.sort_by(|a, b| a.total_cmp(b));
+        let median = match count {
+            0 => 0.0,
+            c if c % 2 == 1 => errors[c / 2],
+            c => (errors[c / 2 - 1] + errors[c / 2]) / 2.0,
+        };
+        Self { rmse, mean, median, max: errors.last().copied().unwrap_or(0.0), count }
+    }
+}
+
+/// Absolute trajectory error: translation error after aligning the estimate to the
+/// reference with [`align_rigid`], metres. Needs 3 matched poses.
+pub fn ate(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, Isometry3<f64>), TrajectoryError> {
+    if pairs.len() < 3 {
+        return Err(TrajectoryError::TooFewMatches { found: pairs.len(), needed: 3, max_dt: f64::NAN });
+    }
+    let reference: Vec<Point3<f64>> = pairs.iter().map(|(r, _)| Point3::from(r.translation.vector)).collect();
+    let estimate: Vec<Point3<f64>> = pairs.iter().map(|(_, e)| Point3::from(e.translation.vector)).collect();
+    let align = align_rigid(&estimate, &reference);
+    let errors = reference.iter().zip(&estimate).map(|(r, e)| (r - align * e).norm()).collect();
+    Ok((ErrorStats::of(errors), align))
+}
+
+/// Relative pose error over consecutive matched poses: for each step,
+/// `E = (Q_i⁻¹ Q_{i+1})⁻¹ (P_i⁻¹ P_{i+1})`; returns (translation errors in m, rotation
+/// errors in degrees). Needs 2 matched poses.
+pub fn rpe(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, ErrorStats), TrajectoryError> {
+    if pairs.len() < 2 {
+        return Err(TrajectoryError::TooFewMatches { found: pairs.len(), needed: 2, max_dt: f64::NAN });
+    }
+    let (mut t, mut r) = (Vec::new(), Vec::new());
+    for w in pairs.windows(2) {
+        let [(q0, p0), (q1, p1)] = [w[0], w[1]];
+        let e = (q0.inverse() * q1).inverse() * (p0.inverse() * p1);
+        t.push(e.translation.vector.norm());
+        r.push(e.rotation.angle().to_degrees());
+    }
+    Ok((ErrorStats::of(t), ErrorStats::of(r)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn path(n: usize) -> Vec<Stamped> {
+        (0..n)
+            .map(|k| {
+                let t = k as f64 / 30.0;
+                let p = Isometry3::from_parts(
+                    Translation3::new(t.sin(), 0.3 * t, (2.0 * t).cos()),
+                    UnitQuaternion::from_euler_angles(0.1 * t, 0.2 * t.sin(), 0.7 * t),
+                );
+                (1.0 + t, p)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_rigidly_moved_copy_has_zero_ate_and_rpe() {
+        let reference = path(60);
+        let moved =
+            Isometry3::from_parts(Translation3::new(3.0, -1.0, 0.5), UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1));
+        let estimate: Vec<Stamped> = reference.iter().map(|(t, p)| (t + 0.002, moved * p)).collect();
+        let pairs = associate(&reference, &estimate, 0.01);
+        assert_eq!(pairs.len(), 60);
+        let (ate, align) = ate(&pairs).unwrap();
+        assert!(ate.rmse < 1e-9, "{ate:?}");
+        assert!((align * moved).translation.vector.norm() < 1e-9);
+        let (rt, rr) = rpe(&pairs).unwrap();
+        assert!(rt.rmse < 1e-9 && rr.rmse < 1e-6);
+    }
+
+    #[test]
+    fn known_offsets() {
+        let reference = path(40);
+        // every estimate 0.1 m off along its own camera x: the offset survives alignment only
+        // as its spread, and RPE sees the change of that offset between frames
+        let estimate: Vec<Stamped> = reference
+            .iter()
+            .enumerate()
+            .map(|(k, (t, p))| (*t, Isometry3::translation(if k % 2 == 0 { 0.1 } else { -0.1 }, 0.0, 0.0) * p))
+            .collect();
+        let pairs = associate(&reference, &estimate, 0.01);
+        let (ate, _) = ate(&pairs).unwrap();
+        assert!((ate.rmse - 0.1).abs() < 0.01, "{ate:?}");
+        let (rt, _) = rpe(&pairs).unwrap();
+        assert!(rt.mean > 0.15, "{rt:?}");
+        assert!(matches!(super::ate(&pairs[..2]), Err(TrajectoryError::TooFewMatches { .. })));
+    }
+
+    #[test]
+    fn association_respects_the_tolerance() {
+        let reference = path(10);
+        let estimate: Vec<Stamped> = reference.iter().map(|(t, p)| (t + 0.02, *p)).collect();
+        assert!(associate(&reference, &estimate, 0.01).is_empty());
+        assert_eq!(associate(&reference, &estimate, 0.025).len(), 10);
+    }
+}
