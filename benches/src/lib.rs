@@ -1,5 +1,7 @@
 //! Measurement helpers shared by the bench binaries.
 
+pub mod machine;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 

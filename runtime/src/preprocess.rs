@@ -62,6 +62,9 @@ pub fn normalise(pixel: f32) -> f32 {
 /// (`out.len() == 3·dst_w·dst_h`, R plane first).
 pub fn rgb_to_normalised_chw(src: &RgbImage<'_>, dst_w: usize, dst_h: usize, out: &mut [f32]) {
     let (src_w, src_h) = (src.width as usize, src.height as usize);
+    if let Some(k) = integer_ratio(src_w, src_h, dst_w, dst_h) {
+        return rgb_box_to_normalised_chw(src, k, dst_w, dst_h, out);
+    }
     let plane = dst_w * dst_h;
     let (r_plane, rest) = out.split_at_mut(plane.min(out.len()));
     let (g_plane, b_plane) = rest.split_at_mut(plane.min(rest.len()));
@@ -86,6 +89,45 @@ pub fn rgb_to_normalised_chw(src: &RgbImage<'_>, dst_w: usize, dst_h: usize, out
                 }
             }
             i += 1;
+        }
+    }
+}
+
+/// `Some(k)` when the source is exactly `k` times the destination on both axes (the usual
+/// case: 640×480 → 320×240 or 160×120), where area averaging is a plain k×k box.
+fn integer_ratio(src_w: usize, src_h: usize, dst_w: usize, dst_h: usize) -> Option<usize> {
+    let k = src_w / dst_w.max(1);
+    ((1..=16).contains(&k) && dst_w * k == src_w && dst_h * k == src_h).then_some(k)
+}
+
+/// The k×k box average with integer sums: the same values as the general area path (up to
+/// f32 rounding), several times faster.
+fn rgb_box_to_normalised_chw(src: &RgbImage<'_>, k: usize, dst_w: usize, dst_h: usize, out: &mut [f32]) {
+    let plane = dst_w * dst_h;
+    let (r_plane, rest) = out.split_at_mut(plane.min(out.len()));
+    let (g_plane, b_plane) = rest.split_at_mut(plane.min(rest.len()));
+    let area = (k * k) as f32;
+    for y in 0..dst_h {
+        let row_start = y * dst_w;
+        for x in 0..dst_w {
+            let mut acc = [0u32; 3];
+            for sy in y * k..y * k + k {
+                let row = src.row(sy);
+                if let Some(px) = row.get(3 * x * k..3 * (x * k + k)) {
+                    for p in px.chunks_exact(3) {
+                        for (a, &v) in acc.iter_mut().zip(p) {
+                            *a += u32::from(v);
+                        }
+                    }
+                }
+            }
+            let i = row_start + x;
+            for (plane, sum) in [&mut *r_plane, &mut *g_plane, &mut *b_plane].into_iter().zip(acc) {
+                if let Some(dst) = plane.get_mut(i) {
+                    // sum/k² is exact in f32 (sum < 2²⁴), so k = 1 gives exactly normalise(pixel)
+                    *dst = normalise(sum as f32 / area);
+                }
+            }
         }
     }
 }
@@ -190,6 +232,38 @@ mod tests {
             }
         }
         assert_eq!(footprint(9, 5, 10), (4, 5));
+    }
+
+    #[test]
+    fn box_fast_path_equals_the_general_area_path() {
+        let (w, h) = (24usize, 18usize);
+        let data: Vec<u8> = (0..w * h * 3).map(|i| ((i * 37) % 251) as u8).collect();
+        let img = RgbImage::packed(&data, w as u32, h as u32);
+        for k in [1usize, 2, 3] {
+            let (dw, dh) = (w / k, h / k);
+            let mut fast = vec![0.0f32; 3 * dw * dh];
+            rgb_to_normalised_chw(&img, dw, dh, &mut fast);
+            // the general path, forced: taps per pixel
+            let mut general = vec![0.0f32; 3 * dw * dh];
+            let plane = dw * dh;
+            for y in 0..dh {
+                for x in 0..dw {
+                    let mut acc = [0.0f32; 3];
+                    for_each_tap(y, h, dh, |sy, wy| {
+                        for_each_tap(x, w, dw, |sx, wx| {
+                            for c in 0..3 {
+                                acc[c] += wy * wx * f32::from(data[3 * (sy * w + sx) + c]);
+                            }
+                        })
+                    });
+                    for c in 0..3 {
+                        general[c * plane + y * dw + x] = normalise(acc[c]);
+                    }
+                }
+            }
+            let max = fast.iter().zip(&general).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(max < 1e-5, "k={k}: {max}");
+        }
     }
 
     #[test]

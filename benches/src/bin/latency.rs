@@ -1,0 +1,358 @@
+//! Frame latency of the engine on 2 cores: a simulated 640×480 sequence streamed through
+//! the Rust API or the C API, paced at camera rate or flat out, after warm-up. Reports
+//! p50/p90/p99/p99.9/max and jitter from an HDR histogram, CPU time per frame, peak RSS and
+//! the machine; writes JSON; prints PASS/FAIL against `benches/latency_budget.json` and exits
+//! 1 on FAIL (not in `--smoke` mode, which only checks that everything runs).
+//!
+//! `cargo run --release -p dfinenet-benches --bin latency -- --api rust --pace flat`
+
+use std::ffi::CString;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::{Parser, ValueEnum};
+use dfinenet_benches::machine::{peak_rss_mib, process_cpu_seconds, Machine};
+use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth};
+use dfinenet_sim::{Camera, SensorModel, SequenceConfig, Simulation};
+use hdrhistogram::Histogram;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+enum Api {
+    /// `Engine::process`.
+    Rust,
+    /// `dfn_engine_process` (the C ABI entry points, called from Rust).
+    C,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+enum Pace {
+    /// One frame per camera period (the frame is issued on the tick).
+    Camera,
+    /// The next frame as soon as the previous one is done.
+    Flat,
+}
+
+#[derive(Parser)]
+#[command(about = "Frame latency of the DFineNet-RT engine against the budget")]
+struct Args {
+    /// Depth graph (default: benches/models/candidate_depth.onnx).
+    #[arg(long)]
+    depth: Option<PathBuf>,
+    /// Pose graph (default: benches/models/candidate_pose.onnx).
+    #[arg(long)]
+    pose: Option<PathBuf>,
+    /// Which API to drive.
+    #[arg(long, value_enum, default_value = "rust")]
+    api: Api,
+    /// Camera rate or flat out.
+    #[arg(long, value_enum, default_value = "flat")]
+    pace: Pace,
+    /// Budget and defaults.
+    #[arg(long, default_value_os_t = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/latency_budget.json")))]
+    config: PathBuf,
+    /// Measured frames (default from the config).
+    #[arg(long)]
+    frames: Option<u64>,
+    /// Pin the engine's workers to cores.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pin: bool,
+    /// Check that it runs; do not judge the figures (CI on a shared machine).
+    #[arg(long)]
+    smoke: bool,
+    /// Write the report as JSON here too.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+#[derive(Deserialize)]
+struct Budget {
+    budget_p99_ms: f64,
+    sensor_width: u32,
+    sensor_height: u32,
+    warmup_frames: u64,
+    frames: u64,
+    camera_rate_hz: f64,
+}
+
+/// A sensor frame kept in memory: RGB8 and TUM-style u16 depth (5000 units per metre).
+struct Recorded {
+    rgb: Vec<u8>,
+    depth: Vec<u16>,
+}
+
+fn record(width: u32, height: u32, n: usize) -> Result<Vec<Recorded>, Box<dyn std::error::Error>> {
+    let camera = Camera {
+        width,
+        height,
+        fx: 517.3 * f64::from(width) / 640.0,
+        fy: 516.5 * f64::from(height) / 480.0,
+        cx: 318.6 * f64::from(width) / 640.0,
+        cy: 255.3 * f64::from(height) / 480.0,
+    };
+    let sim = Simulation::new(SequenceConfig {
+        frames: n,
+        seed: 77,
+        camera,
+        sensors: vec![SensorModel::PAPER],
+        ..SequenceConfig::default()
+    })?;
+    Ok((0..n)
+        .map(|k| {
+            let f = sim.frame(k);
+            let depth = dfinenet_sim::sequence::encode_depth(&f.sensors[0], 5000.0);
+            Recorded { rgb: f.rendered.rgb, depth }
+        })
+        .collect())
+}
+
+/// Processes one frame through the chosen API.
+enum Driver {
+    Rust(Box<Engine>),
+    C(*mut dfinenet::dfn_engine),
+}
+
+impl Driver {
+    fn new(api: Api, depth: &PathBuf, pose: &PathBuf, pin: bool) -> Result<Self, Box<dyn std::error::Error>> {
+        match api {
+            Api::Rust => {
+                let mut config = EngineConfig::new(ModelSource::path(depth), ModelSource::path(pose));
+                config.pin_workers = pin;
+                Ok(Driver::Rust(Box::new(Engine::new(config)?)))
+            }
+            Api::C => {
+                let (d, p) = (
+                    CString::new(depth.to_string_lossy().as_bytes())?,
+                    CString::new(pose.to_string_lossy().as_bytes())?,
+                );
+                let mut config = std::mem::MaybeUninit::<dfinenet::dfn_config>::uninit();
+                let mut engine = std::ptr::null_mut();
+                let mut err = [0 as std::ffi::c_char; dfinenet::DFN_ERROR_MAX_LEN];
+                // SAFETY: valid pointers to local storage; strings NUL-terminated and alive.
+                let status = unsafe {
+                    dfinenet::dfn_config_init(config.as_mut_ptr());
+                    let mut config = config.assume_init();
+                    config.depth_model_path = d.as_ptr();
+                    config.pose_model_path = p.as_ptr();
+                    config.pin_workers = u8::from(pin);
+                    dfinenet::dfn_engine_new(&config, &mut engine, err.as_mut_ptr(), err.len())
+                };
+                if status != dfinenet::DFN_STATUS_OK {
+                    // SAFETY: dfn_engine_new NUL-terminates the message.
+                    let msg = unsafe { std::ffi::CStr::from_ptr(err.as_ptr()) };
+                    return Err(format!("dfn_engine_new: {}", msg.to_string_lossy()).into());
+                }
+                Ok(Driver::C(engine))
+            }
+        }
+    }
+
+    fn model_size(&self) -> (u32, u32) {
+        match self {
+            Driver::Rust(e) => e.depth_size(),
+            Driver::C(e) => {
+                let (mut w, mut h) = (0, 0);
+                // SAFETY: a live handle; valid out-pointers.
+                unsafe { dfinenet::dfn_engine_model_size(*e, &mut w, &mut h) };
+                (w, h)
+            }
+        }
+    }
+
+    fn process(&mut self, f: &Recorded, w: u32, h: u32, ts: u64, out: &mut [f32]) -> Result<(), String> {
+        let intrinsics = Intrinsics {
+            fx_px: 517.3 * f64::from(w) / 640.0,
+            fy_px: 516.5 * f64::from(h) / 480.0,
+            cx_px: 318.6 * f64::from(w) / 640.0,
+            cy_px: 255.3 * f64::from(h) / 480.0,
+        };
+        match self {
+            Driver::Rust(e) => {
+                let frame = Frame {
+                    timestamp_us: ts,
+                    rgb: RgbImage::packed(&f.rgb, w, h),
+                    depth: SparseDepth::packed_u16(&f.depth, 5000.0, w, h),
+                    intrinsics,
+                };
+                e.process(&frame, &mut DepthOut { model_res: out, sensor_res: None })
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            }
+            Driver::C(e) => {
+                let frame = dfinenet::dfn_frame {
+                    timestamp_us: ts,
+                    rgb: f.rgb.as_ptr(),
+                    rgb_len: f.rgb.len(),
+                    rgb_stride_bytes: 3 * w as usize,
+                    width: w,
+                    height: h,
+                    depth_format: dfinenet::DFN_DEPTH_U16,
+                    depth_scale: 5000.0,
+                    depth: f.depth.as_ptr().cast(),
+                    depth_len: f.depth.len(),
+                    depth_stride_px: w as usize,
+                    fx_px: intrinsics.fx_px,
+                    fy_px: intrinsics.fy_px,
+                    cx_px: intrinsics.cx_px,
+                    cy_px: intrinsics.cy_px,
+                };
+                let dout = dfinenet::dfn_depth_out {
+                    model_res: out.as_mut_ptr(),
+                    model_res_len: out.len(),
+                    sensor_res: std::ptr::null_mut(),
+                    sensor_res_len: 0,
+                };
+                let mut result = std::mem::MaybeUninit::<dfinenet::dfn_frame_result>::uninit();
+                // SAFETY: all pointers valid for the call.
+                let status = unsafe { dfinenet::dfn_engine_process(*e, &frame, &dout, result.as_mut_ptr()) };
+                if status == dfinenet::DFN_STATUS_OK {
+                    Ok(())
+                } else {
+                    // SAFETY: static string.
+                    Err(unsafe { std::ffi::CStr::from_ptr(dfinenet::dfn_status_str(status)) }
+                        .to_string_lossy()
+                        .into_owned())
+                }
+            }
+        }
+    }
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        if let Driver::C(e) = self {
+            // SAFETY: a live handle, freed once.
+            unsafe { dfinenet::dfn_engine_free(*e) };
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct Report {
+    api: Api,
+    pace: Pace,
+    depth_model: String,
+    pose_model: String,
+    sensor: [u32; 2],
+    depth_size: [u32; 2],
+    warmup_frames: u64,
+    frames: u64,
+    p50_ms: f64,
+    p90_ms: f64,
+    p99_ms: f64,
+    p999_ms: f64,
+    max_ms: f64,
+    mean_ms: f64,
+    jitter_std_ms: f64,
+    jitter_p99_minus_p50_ms: f64,
+    cpu_ms_per_frame: f64,
+    peak_rss_mib: f64,
+    budget_p99_ms: f64,
+    verdict: String,
+    machine: Machine,
+    unix_time_s: u64,
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = Args::parse();
+    let budget: Budget = serde_json::from_str(&std::fs::read_to_string(&args.config)?)?;
+    let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models");
+    let depth = args.depth.clone().unwrap_or_else(|| models.join("candidate_depth.onnx"));
+    let pose = args.pose.clone().unwrap_or_else(|| models.join("candidate_pose.onnx"));
+    let (w, h) = (budget.sensor_width, budget.sensor_height);
+    let frames = args.frames.unwrap_or(budget.frames);
+    let recorded = record(w, h, 16)?;
+    let mut driver = Driver::new(args.api, &depth, &pose, args.pin)?;
+    let (mw, mh) = driver.model_size();
+    let mut out = vec![0.0f32; (mw * mh) as usize];
+    let period = Duration::from_secs_f64(1.0 / budget.camera_rate_hz);
+    let mut hist = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
+    let mut ts = 1_000_000u64;
+    for k in 0..budget.warmup_frames {
+        ts += period.as_micros() as u64;
+        driver.process(&recorded[k as usize % recorded.len()], w, h, ts, &mut out)?;
+    }
+    let cpu0 = process_cpu_seconds();
+    let start = Instant::now();
+    for k in 0..frames {
+        if let Pace::Camera = args.pace {
+            let due = start + period * k as u32;
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+        ts += period.as_micros() as u64;
+        let t0 = Instant::now();
+        driver.process(&recorded[k as usize % recorded.len()], w, h, ts, &mut out)?;
+        hist.record(t0.elapsed().as_micros().max(1) as u64)?;
+    }
+    let cpu = process_cpu_seconds() - cpu0;
+    let ms = |q: f64| hist.value_at_quantile(q) as f64 / 1000.0;
+    let p99 = ms(0.99);
+    let verdict = if args.smoke {
+        "SMOKE (not judged)"
+    } else if p99 <= budget.budget_p99_ms {
+        "PASS"
+    } else {
+        "FAIL"
+    };
+    let report = Report {
+        api: args.api,
+        pace: args.pace,
+        depth_model: depth.display().to_string(),
+        pose_model: pose.display().to_string(),
+        sensor: [w, h],
+        depth_size: [mw, mh],
+        warmup_frames: budget.warmup_frames,
+        frames,
+        p50_ms: ms(0.5),
+        p90_ms: ms(0.9),
+        p99_ms: p99,
+        p999_ms: ms(0.999),
+        max_ms: hist.max() as f64 / 1000.0,
+        mean_ms: hist.mean() / 1000.0,
+        jitter_std_ms: hist.stdev() / 1000.0,
+        jitter_p99_minus_p50_ms: p99 - ms(0.5),
+        cpu_ms_per_frame: 1000.0 * cpu / frames.max(1) as f64,
+        peak_rss_mib: peak_rss_mib(),
+        budget_p99_ms: budget.budget_p99_ms,
+        verdict: verdict.into(),
+        machine: Machine::probe(),
+        unix_time_s: std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs()),
+    };
+    println!(
+        "latency {:?} API, {:?} pace, {}x{} -> depth {}x{}, {} frames after {} warm-up, on {} ({} cores, {})",
+        report.api,
+        report.pace,
+        w,
+        h,
+        mw,
+        mh,
+        frames,
+        budget.warmup_frames,
+        report.machine.cpu_model,
+        report.machine.cores,
+        report.machine.simd_flags.join(" ")
+    );
+    println!(
+        "  p50 {:.2} ms  p90 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}  mean {:.2}  jitter σ {:.2} ms",
+        report.p50_ms,
+        report.p90_ms,
+        report.p99_ms,
+        report.p999_ms,
+        report.max_ms,
+        report.mean_ms,
+        report.jitter_std_ms
+    );
+    println!("  CPU {:.2} ms/frame, peak RSS {:.1} MiB", report.cpu_ms_per_frame, report.peak_rss_mib);
+    println!("  budget p99 <= {:.1} ms: {}", budget.budget_p99_ms, verdict);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")?;
+    }
+    if verdict == "FAIL" {
+        std::process::exit(1);
+    }
+    Ok(())
+}
