@@ -27,9 +27,17 @@ fn run(cmd: &mut Command) -> std::process::Output {
     out
 }
 
-/// Builds libdfinenet.a (same profile as this test) and returns it with the native libraries
-/// a static Rust library needs, as rustc reports them.
+/// libdfinenet.a and its link line, built once for all tests of this binary.
 fn static_library() -> (PathBuf, Vec<String>) {
+    static LIB: std::sync::OnceLock<(PathBuf, Vec<String>)> = std::sync::OnceLock::new();
+    LIB.get_or_init(build_static_library).clone()
+}
+
+/// Builds libdfinenet.a (same profile as this test) and returns it with the native libraries
+/// a static Rust library needs, as rustc reports them. The whole workspace with all targets
+/// is built, not `-p dfinenet-ffi`: that resolves dependency features as `cargo test
+/// --workspace` did, so nothing (tract above all) is rebuilt.
+fn build_static_library() -> (PathBuf, Vec<String>) {
     let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| workspace().join("target"));
     let release = !cfg!(debug_assertions);
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
