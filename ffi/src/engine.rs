@@ -291,29 +291,29 @@ unsafe fn frame_view<'a>(f: &dfn_frame) -> Result<Frame<'a>, (dfn_status, &'stat
     if f.depth.is_null() {
         return Err((DFN_STATUS_NULL_ARGUMENT, "frame.depth is NULL"));
     }
-    // SAFETY: per the contract: rgb_len readable bytes.
-    let rgb = unsafe { std::slice::from_raw_parts(f.rgb, f.rgb_len) };
-    let pixels = match f.depth_format {
-        // SAFETY: per the contract: depth_len readable, aligned samples of the stated type.
-        DFN_DEPTH_U16 => DepthPixels::U16 {
-            data: unsafe { std::slice::from_raw_parts(f.depth.cast::<u16>(), f.depth_len) },
-            scale: f.depth_scale,
-        },
-        // SAFETY: as above.
-        DFN_DEPTH_F32 => {
-            DepthPixels::F32Metres { data: unsafe { std::slice::from_raw_parts(f.depth.cast::<f32>(), f.depth_len) } }
-        }
+    // Alignment first: even an unused misaligned slice would be undefined behaviour.
+    let align_ok = match f.depth_format {
+        DFN_DEPTH_U16 => f.depth.cast::<u16>().is_aligned(),
+        DFN_DEPTH_F32 => f.depth.cast::<f32>().is_aligned(),
         _ => {
             return Err((DFN_STATUS_INVALID_ARGUMENT, "frame.depth_format is neither DFN_DEPTH_U16 nor DFN_DEPTH_F32"))
         }
     };
-    let align_ok = match f.depth_format {
-        DFN_DEPTH_U16 => f.depth.cast::<u16>().is_aligned(),
-        _ => f.depth.cast::<f32>().is_aligned(),
-    };
     if !align_ok {
         return Err((DFN_STATUS_INVALID_ARGUMENT, "frame.depth is not aligned for its sample type"));
     }
+    // SAFETY: per the contract: rgb_len readable bytes.
+    let rgb = unsafe { std::slice::from_raw_parts(f.rgb, f.rgb_len) };
+    let pixels = if f.depth_format == DFN_DEPTH_U16 {
+        // SAFETY: per the contract, depth_len readable samples; aligned (checked above).
+        DepthPixels::U16 {
+            data: unsafe { std::slice::from_raw_parts(f.depth.cast::<u16>(), f.depth_len) },
+            scale: f.depth_scale,
+        }
+    } else {
+        // SAFETY: as above.
+        DepthPixels::F32Metres { data: unsafe { std::slice::from_raw_parts(f.depth.cast::<f32>(), f.depth_len) } }
+    };
     Ok(Frame {
         timestamp_us: f.timestamp_us,
         rgb: RgbImage { data: rgb, width: f.width, height: f.height, stride_bytes: f.rgb_stride_bytes },

@@ -82,6 +82,9 @@ static void check_bad_arguments(dfn_engine *engine, const dfn_frame *good, float
     bad.depth_format = 7;
     EXPECT(dfn_engine_process(engine, &bad, &out, &result), DFN_STATUS_INVALID_ARGUMENT);
     bad = *good;
+    bad.depth = (const char *)good->depth + 1; /* misaligned uint16_t samples */
+    EXPECT(dfn_engine_process(engine, &bad, &out, &result), DFN_STATUS_INVALID_ARGUMENT);
+    bad = *good;
     bad.width = 0;
     EXPECT(dfn_engine_process(engine, &bad, &out, &result), DFN_STATUS_FRAME_SIZE);
     bad = *good;
