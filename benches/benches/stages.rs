@@ -1,0 +1,75 @@
+//! Per-stage benches (criterion): preprocessing, depth output resampling, the depth graph
+//! alone and the whole frame, on the real-time candidate graphs and 640×480 frames.
+//! `cargo bench -p dfinenet-benches --bench stages`
+
+use std::hint::black_box;
+use std::path::PathBuf;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use dfinenet_runtime::preprocess::{resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
+use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource};
+use dfinenet_tests::SyntheticFrame;
+
+fn candidate(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models").join(name)
+}
+
+fn preprocessing(c: &mut Criterion) {
+    let frame = SyntheticFrame::new(640, 480, 1);
+    let f = frame.frame(1);
+    let mut rgb = vec![0.0f32; 3 * 320 * 240];
+    let mut pose_rgb = vec![0.0f32; 3 * 160 * 120];
+    let mut sparse = vec![0.0f32; 320 * 240];
+    let mut sensor = vec![0.0f32; 640 * 480];
+    let mut g = c.benchmark_group("preprocess");
+    g.bench_function("rgb 640x480 -> 320x240 (depth input)", |b| {
+        b.iter(|| rgb_to_normalised_chw(black_box(&f.rgb), 320, 240, &mut rgb))
+    });
+    g.bench_function("rgb 640x480 -> 160x120 (pose input)", |b| {
+        b.iter(|| rgb_to_normalised_chw(black_box(&f.rgb), 160, 120, &mut pose_rgb))
+    });
+    g.bench_function("rgb 640x480 -> 300x225 (non-integer ratio)", |b| {
+        let mut out = vec![0.0f32; 3 * 300 * 225];
+        b.iter(|| rgb_to_normalised_chw(black_box(&f.rgb), 300, 225, &mut out))
+    });
+    g.bench_function("sparse depth 640x480 -> 320x240", |b| {
+        b.iter(|| sparse_depth_to_input(black_box(&f.depth), 320, 240, 1.0 / 15.0, &mut sparse))
+    });
+    g.finish();
+    c.bench_function("postprocess/depth 320x240 -> 640x480 (sensor resolution)", |b| {
+        b.iter(|| resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480))
+    });
+}
+
+fn graphs(c: &mut Criterion) {
+    let config = EngineConfig::new(
+        ModelSource::path(candidate("candidate_depth.onnx")),
+        ModelSource::path(candidate("candidate_pose.onnx")),
+    );
+    let mut engine = Engine::new(config).unwrap_or_else(|e| panic!("candidate graphs: {e}"));
+    let (w, h) = engine.depth_size();
+    let mut out = vec![0.0f32; (w * h) as usize];
+    let frames: Vec<SyntheticFrame> = (0..4).map(|k| SyntheticFrame::new(640, 480, k)).collect();
+    let mut ts = 0u64;
+    let mut g = c.benchmark_group("engine (candidate graphs, 640x480 in)");
+    g.sample_size(30);
+    g.bench_function("depth graph only (no previous frame)", |b| {
+        b.iter(|| {
+            ts += 33_333;
+            engine.drop_previous_frame();
+            let f = &frames[(ts / 33_333 % 4) as usize];
+            engine.process(&f.frame(ts), &mut DepthOut { model_res: &mut out, sensor_res: None }).map(|r| r.seq)
+        })
+    });
+    g.bench_function("whole frame (depth and pose concurrently)", |b| {
+        b.iter(|| {
+            ts += 33_333;
+            let f = &frames[(ts / 33_333 % 4) as usize];
+            engine.process(&f.frame(ts), &mut DepthOut { model_res: &mut out, sensor_res: None }).map(|r| r.seq)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, preprocessing, graphs);
+criterion_main!(benches);
