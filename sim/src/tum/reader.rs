@@ -113,17 +113,23 @@ fn parse_time(path: &Path, line: usize, s: &str) -> Result<f64, TumError> {
     })
 }
 
+/// A list line must have exactly `n` fields laid out as `shape`.
+fn expect_fields(path: &Path, line: usize, fields: &[String], n: usize, shape: &str) -> Result<(), TumError> {
+    if fields.len() == n {
+        return Ok(());
+    }
+    Err(TumError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message: format!("expected '{shape}', got {} fields", fields.len()),
+    })
+}
+
 /// `timestamp file` lists (rgb.txt, depth.txt).
 fn read_timed_files(root: &Path, list: &Path) -> Result<Vec<(f64, PathBuf, usize)>, TumError> {
     let mut out = Vec::new();
     for (line, fields) in read_list(list)? {
-        if fields.len() != 2 {
-            return Err(TumError::Parse {
-                path: list.to_path_buf(),
-                line,
-                message: format!("expected 'timestamp filename', got {} fields", fields.len()),
-            });
-        }
+        expect_fields(list, line, &fields, 2, "timestamp filename")?;
         out.push((parse_time(list, line, &fields[0])?, root.join(&fields[1]), line));
     }
     Ok(out)
@@ -159,13 +165,7 @@ fn associate(a: &[(f64, PathBuf, usize)], b: &[(f64, PathBuf, usize)], max_dt: f
 fn read_groundtruth(path: &Path) -> Result<Vec<(f64, Isometry3<f64>)>, TumError> {
     let mut out = Vec::new();
     for (line, f) in read_list(path)? {
-        if f.len() != 8 {
-            return Err(TumError::Parse {
-                path: path.to_path_buf(),
-                line,
-                message: format!("expected 'timestamp tx ty tz qx qy qz qw', got {} fields", f.len()),
-            });
-        }
+        expect_fields(path, line, &f, 8, "timestamp tx ty tz qx qy qz qw")?;
         let mut v = [0.0f64; 8];
         for (slot, s) in v.iter_mut().zip(&f) {
             *slot = s.parse().ok().filter(|x: &f64| x.is_finite()).ok_or_else(|| TumError::Parse {
@@ -242,13 +242,7 @@ impl TumSequence {
         let mut pairs: Vec<(f64, PathBuf, PathBuf, Listed, Listed)> = Vec::new();
         if associations.exists() {
             for (line, f) in read_list(&associations)? {
-                if f.len() != 4 {
-                    return Err(TumError::Parse {
-                        path: associations.clone(),
-                        line,
-                        message: format!("expected 't rgb t depth', got {} fields", f.len()),
-                    });
-                }
+                expect_fields(&associations, line, &f, 4, "t rgb t depth")?;
                 parse_time(&associations, line, &f[2])?;
                 let at = (associations.clone(), line);
                 pairs.push((
