@@ -1,5 +1,12 @@
 //! `dfinenet`: the command-line front end. Subcommands live in their own modules.
 
+mod demo;
+mod evaluate;
+mod input;
+mod pictures;
+mod report;
+mod run;
+mod shipped;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -13,6 +20,13 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job on an embedded default: shipped model on a simulated held-out sequence,
+    /// accuracy vs baselines, latency, pictures.
+    Demo(demo::DemoArgs),
+    /// Run the engine over a TUM-layout folder: depth PNGs, trajectory, timings, metrics.
+    Run(run::RunArgs),
+    /// Score predicted depth and trajectories (and the classical baselines) against ground truth.
+    Eval(evaluate::EvalArgs),
     /// Render a synthetic RGB-D sequence with exact ground truth, in the TUM layout.
     Sim(sim::SimArgs),
 }
@@ -20,6 +34,9 @@ enum Command {
 fn main() -> std::process::ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let result = match Cli::parse().command {
+        Command::Demo(args) => demo::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Eval(args) => evaluate::run(args),
         Command::Sim(args) => sim::run(args),
     };
     match result {

@@ -50,7 +50,7 @@ pub struct SimArgs {
     threads: usize,
 }
 
-fn parse_intrinsics(s: &str) -> Result<Camera, String> {
+pub fn parse_intrinsics(s: &str) -> Result<Camera, String> {
     if let Some(c) = Camera::preset(s) {
         return Ok(c);
     }
@@ -76,7 +76,7 @@ pub fn run(args: SimArgs) -> Result<(), Box<dyn std::error::Error>> {
         .filter(|s| !s.is_empty())
         .map(|s| {
             SensorModel::parse(s)
-                .ok_or_else(|| format!("--sensor '{s}': expected paper, lidar16, lidar32, lidar64, stereo or tof"))
+                .ok_or_else(|| format!("--sensor '{s}': expected one of {}", SensorModel::NAMES.join(", ")))
         })
         .collect::<Result<Vec<_>, _>>()?;
     let config = SequenceConfig {

@@ -128,6 +128,36 @@ pub fn rpe(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, Er
     Ok((ErrorStats::of(t), ErrorStats::of(r)))
 }
 
+/// Parses a TUM trajectory (`timestamp tx ty tz qx qy qz qw` per line, `#` comments);
+/// errors name the line. `source` names the file in messages.
+pub fn parse_tum(text: &str, source: &str) -> Result<Vec<Stamped>, String> {
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|x| x.parse::<f64>().ok().filter(|x| x.is_finite()))
+            .collect::<Option<_>>()
+            .ok_or_else(|| format!("{source}:{}: not a number in '{line}'", n + 1))?;
+        let [t, x, y, z, qx, qy, qz, qw] = v[..] else {
+            return Err(format!(
+                "{source}:{}: expected 'timestamp tx ty tz qx qy qz qw', got {} fields",
+                n + 1,
+                v.len()
+            ));
+        };
+        let q = nalgebra::Quaternion::new(qw, qx, qy, qz);
+        if (q.norm() - 1.0).abs() > 1e-3 {
+            return Err(format!("{source}:{}: quaternion norm {} is not 1", n + 1, q.norm()));
+        }
+        out.push((t, Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_quaternion(q))));
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

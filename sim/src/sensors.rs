@@ -47,10 +47,17 @@ impl SensorModel {
     /// The paper's protocol (7 %, f = 0.5).
     pub const PAPER: SensorModel = SensorModel::Paper { keep: 0.07, noise_factor: 0.5 };
 
-    /// Parses `paper`, `lidar16`, `lidar32`, `lidar64`, `stereo`, `tof`.
+    /// The paper's sampling without its noise (7 %, f = 0): "clean sparse input".
+    pub const CLEAN: SensorModel = SensorModel::Paper { keep: 0.07, noise_factor: 0.0 };
+
+    /// Every name [`SensorModel::parse`] accepts.
+    pub const NAMES: [&'static str; 7] = ["paper", "clean", "lidar16", "lidar32", "lidar64", "stereo", "tof"];
+
+    /// Parses `paper`, `clean`, `lidar16`, `lidar32`, `lidar64`, `stereo`, `tof`.
     pub fn parse(name: &str) -> Option<Self> {
         Some(match name {
             "paper" => Self::PAPER,
+            "clean" => Self::CLEAN,
             "lidar16" => SensorModel::Lidar { beams: 16 },
             "lidar32" => SensorModel::Lidar { beams: 32 },
             "lidar64" => SensorModel::Lidar { beams: 64 },
@@ -63,6 +70,7 @@ impl SensorModel {
     /// Folder name in a sequence: `sparse_<name>`.
     pub fn name(&self) -> String {
         match *self {
+            SensorModel::Paper { noise_factor: 0.0, .. } => "clean".into(),
             SensorModel::Paper { .. } => "paper".into(),
             SensorModel::Lidar { beams } => format!("lidar{beams}"),
             SensorModel::Stereo { .. } => "stereo".into(),

@@ -11,6 +11,11 @@ pub fn fixtures_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures")
 }
 
+/// `models/<name>/`: a shipped model (depth.onnx, pose.onnx, reference/ from PyTorch).
+pub fn shipped_model_dir(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("models").join(name)
+}
+
 /// A fixture model by file name.
 pub fn model(name: &str) -> PathBuf {
     fixtures_dir().join("models").join(name)
@@ -74,14 +79,19 @@ pub struct Reference {
     pub tolerance: f32,
 }
 
-fn read(name: &str) -> Vec<u8> {
-    let path = fixtures_dir().join("reference").join(name);
-    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
-
 impl Reference {
-    /// Loads `fixtures/reference/manifest.json` and its files.
+    /// Loads `fixtures/reference/manifest.json` and its files (onnxruntime's outputs).
     pub fn load() -> Self {
+        Self::load_from(&fixtures_dir().join("reference"))
+    }
+
+    /// Loads a reference folder in the same format: `fixtures/reference/`, or a shipped
+    /// model's `reference/` written by `dfinenet_train.export` (PyTorch's outputs).
+    pub fn load_from(dir: &std::path::Path) -> Self {
+        let read = |name: &str| {
+            let path = dir.join(name);
+            std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        };
         let m: Manifest = serde_json::from_slice(&read("manifest.json")).unwrap_or_else(|e| panic!("manifest: {e}"));
         let frames = m
             .frames

@@ -1,0 +1,172 @@
+//! Metrics (design §7, computed by dfinenet-eval) and how they are printed and stored.
+
+use dfinenet_eval::{depth, trajectory};
+use dfinenet_runtime::nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+
+/// Depth errors, means over images.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct DepthMetrics {
+    pub rmse_mm: f64,
+    pub mae_mm: f64,
+    pub irmse_per_km: f64,
+    pub imae_per_km: f64,
+    pub images: u64,
+}
+
+impl From<depth::DepthErrors> for DepthMetrics {
+    fn from(e: depth::DepthErrors) -> Self {
+        Self {
+            rmse_mm: e.rmse_mm,
+            mae_mm: e.mae_mm,
+            irmse_per_km: e.irmse_per_km,
+            imae_per_km: e.imae_per_km,
+            images: e.images,
+        }
+    }
+}
+
+/// Trajectory errors against ground truth.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct PoseMetrics {
+    /// ATE: translation RMSE after a rigid (no scale) alignment, m.
+    pub ate_rmse_m: f64,
+    /// RPE over consecutive frames: translation RMSE, m.
+    pub rpe_trans_rmse_m: f64,
+    /// RPE over consecutive frames: rotation RMSE, degrees.
+    pub rpe_rot_rmse_deg: f64,
+    /// Matched poses.
+    pub poses: usize,
+}
+
+/// What a run or an evaluation measured.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Metrics {
+    pub depth: Option<DepthMetrics>,
+    pub pose: Option<PoseMetrics>,
+    /// The constant-identity baseline (the camera never moves) on the same timestamps.
+    pub identity_pose: Option<PoseMetrics>,
+}
+
+/// Latency percentiles of the engine's whole call, ms.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+pub struct Latency {
+    pub p50: f64,
+    pub p90: f64,
+    pub p99: f64,
+    pub max: f64,
+    pub mean: f64,
+    pub frames: usize,
+}
+
+impl Latency {
+    /// Nearest-rank percentiles of `ms`.
+    pub fn of(ms: &[f64]) -> Self {
+        let mut v = ms.to_vec();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            if v.is_empty() {
+                return 0.0;
+            }
+            let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
+            v[rank - 1]
+        };
+        let mean = if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+        Self { p50: at(0.5), p90: at(0.9), p99: at(0.99), max: at(1.0), mean, frames: v.len() }
+    }
+}
+
+/// ATE and RPE of `estimate` against `reference`, both `T_world←cam` with timestamps.
+pub fn pose_metrics(reference: &[trajectory::Stamped], estimate: &[trajectory::Stamped]) -> Option<PoseMetrics> {
+    let pairs = trajectory::associate(reference, estimate, 0.01);
+    let (ate, _) = trajectory::ate(&pairs).ok()?;
+    let (t, r) = trajectory::rpe(&pairs).ok()?;
+    Some(PoseMetrics { ate_rmse_m: ate.rmse, rpe_trans_rmse_m: t.rmse, rpe_rot_rmse_deg: r.rmse, poses: pairs.len() })
+}
+
+/// Accumulates per-frame depth errors and poses.
+#[derive(Default)]
+pub struct Scorer {
+    depth: depth::DepthMean,
+    estimate: Vec<trajectory::Stamped>,
+    reference: Vec<trajectory::Stamped>,
+}
+
+impl Scorer {
+    /// One predicted depth map against its ground truth (no-op without valid ground truth).
+    pub fn add_depth(&mut self, pred_m: &[f32], gt_m: &[f32]) {
+        if let Some(e) = depth::image_errors(pred_m, gt_m) {
+            self.depth.add(&e);
+        }
+    }
+
+    /// One estimated pose and, when known, the true one.
+    pub fn add_pose(&mut self, t: f64, estimate: Isometry3<f64>, truth: Option<Isometry3<f64>>) {
+        self.estimate.push((t, estimate));
+        if let Some(g) = truth {
+            self.reference.push((t, g));
+        }
+    }
+
+    /// The metrics, `None` when nothing could be scored.
+    pub fn finish(&self) -> Option<Metrics> {
+        let depth = self.depth.mean().map(DepthMetrics::from);
+        let pose = pose_metrics(&self.reference, &self.estimate);
+        let identity: Vec<trajectory::Stamped> =
+            self.estimate.iter().map(|(t, _)| (*t, Isometry3::identity())).collect();
+        let identity_pose = pose_metrics(&self.reference, &identity);
+        (depth.is_some() || pose.is_some()).then_some(Metrics { depth, pose, identity_pose })
+    }
+}
+
+/// A Markdown table row of depth metrics.
+pub fn depth_row(name: &str, d: &DepthMetrics) -> String {
+    format!(
+        "| {name:<22} | {:>9.1} | {:>9.1} | {:>10.2} | {:>10.2} |",
+        d.rmse_mm, d.mae_mm, d.irmse_per_km, d.imae_per_km
+    )
+}
+
+/// Header of [`depth_row`] tables.
+pub const DEPTH_HEADER: &str =
+    "| depth                  | RMSE (mm) |  MAE (mm) | iRMSE 1/km |  iMAE 1/km |\n|---|---:|---:|---:|---:|";
+
+/// A Markdown table row of pose metrics.
+pub fn pose_row(name: &str, p: &PoseMetrics) -> String {
+    format!("| {name:<22} | {:>10.4} | {:>12.4} | {:>13.3} |", p.ate_rmse_m, p.rpe_trans_rmse_m, p.rpe_rot_rmse_deg)
+}
+
+/// Header of [`pose_row`] tables.
+pub const POSE_HEADER: &str =
+    "| pose                   | ATE RMSE (m) | RPE trans (m) | RPE rot (deg) |\n|---|---:|---:|---:|";
+
+/// What `dfinenet run` prints.
+pub fn run_text(s: &crate::run::RunSummary) -> String {
+    let mut out = format!(
+        "{} frames of {} ({}×{}) through {} ({}×{}), sparse input: {}\nlatency per frame (engine call, ms): p50 {:.1}  p90 {:.1}  p99 {:.1}  max {:.1}\n",
+        s.frames,
+        s.input,
+        s.sensor_size.0,
+        s.sensor_size.1,
+        s.model,
+        s.model_size.0,
+        s.model_size.1,
+        s.sparse_input.describe(),
+        s.latency_ms.p50,
+        s.latency_ms.p90,
+        s.latency_ms.p99,
+        s.latency_ms.max
+    );
+    if let Some(m) = &s.metrics {
+        if let Some(d) = &m.depth {
+            out += &format!("{DEPTH_HEADER}\n{}\n", depth_row("dfinenet", d));
+        }
+        if let Some(p) = &m.pose {
+            out += &format!("{POSE_HEADER}\n{}\n", pose_row("dfinenet", p));
+            if let Some(i) = &m.identity_pose {
+                out += &format!("{}\n", pose_row("identity (baseline)", i));
+            }
+        }
+    }
+    out
+}

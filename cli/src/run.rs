@@ -1,0 +1,175 @@
+//! `dfinenet run`: the engine over a TUM-layout folder (real TUM or `dfinenet sim` output).
+//!
+//! Writes into `--out`: `depth/<timestamp>.png` (16-bit, 5000 per metre, sensor resolution)
+//! listed in `depth.txt`, `trajectory.txt` (TUM format, T_world←cam), `timings.csv` (per
+//! frame and stage, ms), and `run.json` (what ran on what, latency percentiles, and the
+//! design §7 metrics when the folder has ground truth).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use dfinenet_runtime::{pose::write_tum_line, DepthOut, Frame, RgbImage, SparseDepth};
+use dfinenet_sim::tum::{write_gray16, TumSequence};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use crate::input::{intrinsics, SparseInput};
+use crate::report::{self, Latency};
+use crate::shipped;
+
+/// PNG units per metre of the written depth (TUM's factor).
+pub const DEPTH_FACTOR: f64 = 5000.0;
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// TUM-layout folder (rgb.txt, depth.txt or associations.txt, optional groundtruth.txt
+    /// and calibration.txt).
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Output folder (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Model folder with depth.onnx and pose.onnx (default: the shipped model, embedded).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Use the sequence's sparse_<SENSOR>/ folder as the sparse input.
+    #[arg(long)]
+    pub sensor: Option<String>,
+    /// Corrupt the depth maps on the fly with this sensor model (paper, clean, lidar16,
+    /// lidar32, lidar64, stereo, tof). Default when --sensor is not given: paper.
+    #[arg(long)]
+    pub corrupt: Option<String>,
+    /// Seed of the on-the-fly corruption.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Intrinsics for folders without calibration.txt: fr1, fr2, fr3 or W,H,fx,fy,cx,cy.
+    #[arg(long)]
+    pub intrinsics: Option<String>,
+    /// Process at most this many frames.
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// What `run.json` holds.
+#[derive(Serialize)]
+pub struct RunSummary {
+    pub input: String,
+    pub model: String,
+    pub sparse_input: SparseInput,
+    pub frames: usize,
+    pub sensor_size: (u32, u32),
+    pub model_size: (u32, u32),
+    pub latency_ms: Latency,
+    pub metrics: Option<report::Metrics>,
+}
+
+pub fn open_sequence(input: &Path, intrinsics: Option<&str>) -> Result<TumSequence, String> {
+    let camera = intrinsics.map(crate::sim::parse_intrinsics).transpose()?;
+    TumSequence::open(input, camera).map_err(|e| e.to_string())
+}
+
+pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let summary = execute(&args)?;
+    println!("{}", report::run_text(&summary));
+    println!("wrote {}", args.out.display());
+    Ok(())
+}
+
+/// Runs and writes everything; returns the summary (also in run.json).
+pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
+    let seq = open_sequence(&args.input, args.intrinsics.as_deref())?;
+    let input = SparseInput::from_flags(args.sensor.as_deref(), args.corrupt.as_deref(), args.seed)?;
+    input.check(&seq)?;
+    let (mut engine, model_name) = shipped::engine(args.model.as_deref())?;
+    let cam = seq.calibration.camera;
+    let (w, h) = (cam.width, cam.height);
+    let n = args.frames.unwrap_or(seq.frames.len()).min(seq.frames.len());
+    let depth_dir = args.out.join("depth");
+    std::fs::create_dir_all(&depth_dir).map_err(|e| format!("{}: {e}", depth_dir.display()))?;
+
+    let (mw, mh) = engine.depth_size();
+    let mut model_depth = vec![0.0f32; (mw * mh) as usize];
+    let mut sensor_depth = vec![0.0f32; (w * h) as usize];
+    let mut depth_list = String::from("# depth maps predicted by dfinenet run\n# timestamp filename\n");
+    let mut trajectory =
+        String::from("# dfinenet run: T_world<-cam, world = first camera\n# timestamp tx ty tz qx qy qz qw\n");
+    let mut timings =
+        String::from("timestamp,preprocess_ms,depth_graph_ms,pose_graph_ms,postprocess_ms,total_ms,flags\n");
+    let mut totals_ms = Vec::with_capacity(n);
+    let mut scores = report::Scorer::default();
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(n as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} frames {msg}")
+            .map_err(|e| e.to_string())?
+            .progress_chars("=> "),
+    );
+    bar.set_prefix("run");
+    for k in 0..n {
+        let f = &seq.frames[k];
+        let rgb = seq.rgb(k).map_err(|e| e.to_string())?;
+        let gt = seq.depth(k).map_err(|e| e.to_string())?;
+        let sparse = input.depth(&seq, k, &gt, &rgb)?;
+        let frame = Frame {
+            timestamp_us: (f.timestamp_s * 1e6).round() as u64,
+            rgb: RgbImage::packed(&rgb, w, h),
+            depth: SparseDepth::packed_f32(&sparse, w, h),
+            intrinsics: intrinsics(&cam),
+        };
+        let r = engine
+            .process(&frame, &mut DepthOut { model_res: &mut model_depth, sensor_res: Some(&mut sensor_depth) })
+            .map_err(|e| format!("{}: {e}", f.rgb.display()))?;
+        let name = format!("{}.png", timestamp_name(f.timestamp_s));
+        let png = depth_dir.join(&name);
+        write_gray16(&png, w, h, &dfinenet_sim::sequence::encode_depth(&sensor_depth, DEPTH_FACTOR))
+            .map_err(|e| e.to_string())?;
+        let _ = writeln!(depth_list, "{} depth/{name}", timestamp_name(f.timestamp_s));
+        let _ = write_tum_line(&mut trajectory, f.timestamp_s, &r.world_from_current);
+        trajectory.push('\n');
+        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        let t = r.timings;
+        let _ = writeln!(
+            timings,
+            "{},{:.3},{:.3},{:.3},{:.3},{:.3},{}",
+            timestamp_name(f.timestamp_s),
+            ms(t.preprocess),
+            ms(t.depth_graph),
+            ms(t.pose_graph),
+            ms(t.postprocess),
+            ms(t.total),
+            r.flags.0
+        );
+        totals_ms.push(ms(t.total));
+        scores.add_depth(&sensor_depth, &gt);
+        scores.add_pose(f.timestamp_s, r.world_from_current, f.world_from_cam);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let write = |name: &str, text: &str| {
+        let p = args.out.join(name);
+        std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))
+    };
+    write("depth.txt", &depth_list)?;
+    write("trajectory.txt", &trajectory)?;
+    write("timings.csv", &timings)?;
+    let summary = RunSummary {
+        input: seq.root.display().to_string(),
+        model: model_name,
+        sparse_input: input,
+        frames: n,
+        sensor_size: (w, h),
+        model_size: (mw, mh),
+        latency_ms: Latency::of(&totals_ms),
+        metrics: scores.finish(),
+    };
+    write("run.json", &(serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())? + "\n"))?;
+    Ok(summary)
+}
+
+/// TUM names files by their timestamp with 6 decimals.
+pub fn timestamp_name(t: f64) -> String {
+    format!("{t:.6}")
+}

@@ -1,0 +1,32 @@
+//! The shipped real-time model (`models/dfinenet-rt/`) in the Rust runtime gives what
+//! PyTorch gave at export for the same two frames (< 1e-4): the third leg of the export
+//! parity check (PyTorch ↔ onnxruntime is `train/tests/test_export.py`).
+
+use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Intrinsics, ModelSource};
+use dfinenet_tests::{shipped_model_dir, Reference};
+
+#[test]
+fn shipped_model_matches_pytorch() {
+    let dir = shipped_model_dir("dfinenet-rt");
+    let reference = Reference::load_from(&dir.join("reference"));
+    let mut config =
+        EngineConfig::new(ModelSource::path(dir.join("depth.onnx")), ModelSource::path(dir.join("pose.onnx")));
+    config.pin_workers = false;
+    let mut engine = Engine::new(config).unwrap();
+    assert_eq!(engine.depth_size(), (reference.width, reference.height), "reference frames are at model resolution");
+    let mut depth = vec![0.0f32; (reference.width * reference.height) as usize];
+    let mut pose = [0.0f32; 6];
+    for k in 0..2 {
+        let mut frame = reference.frame(k);
+        // intrinsics do not enter the graphs; any valid ones do
+        frame.intrinsics = Intrinsics { fx_px: 260.0, fy_px: 260.0, cx_px: 159.5, cy_px: 119.5 };
+        let r = engine.process(&frame, &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+        let expected = &reference.frames[k].expected_depth_m;
+        let diff = depth.iter().zip(expected).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(diff < reference.tolerance, "frame {k}: depth differs from PyTorch by {diff} m");
+        assert!(depth.iter().all(|d| d.is_finite() && *d > 0.0), "depth must be positive metres");
+        pose = r.pose_vec6;
+    }
+    let diff = pose.iter().zip(&reference.expected_pose_frame1).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(diff < reference.tolerance, "pose differs from PyTorch by {diff}: {pose:?}");
+}

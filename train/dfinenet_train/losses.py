@@ -1,0 +1,145 @@
+"""The paper's four losses (§IV) and their weighted sum.
+
+L = α·L_D + β·L_Epho + γ·L_smo + θ·L_E with (α, β, γ, θ) = (1.0, 0.1, 0.1, 0.2).
+
+- L_D, supervised: squared error on pixels with valid ground truth (mean over those pixels,
+  as Ma et al.'s masked MSE; the paper writes the sum), in metres².
+- L_Epho, masked photometric: at scales s = 1..4 (full, 1/2, 1/4, 1/8 of the depth
+  resolution), both warp directions — the current view synthesised from the previous image
+  with the current depth and T_prev←cur, and the previous view from the current image with
+  the previous depth and T_cur←prev — L1 on pixels *without input depth* that project inside
+  the other image, weighted by the explainability mask Ê^(s) and by 1/(2s) as the paper's σI.
+- L_smo: L1 of the second-order gradients (xx, yy, xy) of inverse depth at the same scales
+  with the same 1/(2s) weights; inverse depth so that any plane costs exactly 0.
+- L_E: binary cross-entropy of Ê^(s) against 1 (SfMLearner), so the mask cannot collapse to 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from .geometry import invert_rigid, inverse_warp, scale_intrinsics
+
+SCALES = 4
+WEIGHTS = {"supervised": 1.0, "photometric": 0.1, "smoothness": 0.1, "mask": 0.2}
+
+
+def supervised_loss(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+    """Masked L2: only pixels where the ground truth is valid (> 0 and finite) count."""
+    valid = torch.isfinite(gt) & (gt > 0)
+    if not bool(valid.any()):
+        return pred.sum() * 0.0
+    return ((pred - torch.where(valid, gt, torch.zeros_like(gt)))[valid] ** 2).mean()
+
+
+def second_order_smoothness(depth: torch.Tensor) -> torch.Tensor:
+    """Mean |∂²/∂x²| + |∂²/∂y²| + |∂²/∂x∂y| of inverse depth, [B,1,H,W]."""
+    disp = 1.0 / depth.clamp(min=1e-3)
+    dxx = disp[..., :, 2:] - 2 * disp[..., :, 1:-1] + disp[..., :, :-2]
+    dyy = disp[..., 2:, :] - 2 * disp[..., 1:-1, :] + disp[..., :-2, :]
+    dxy = disp[..., 1:, 1:] - disp[..., 1:, :-1] - disp[..., :-1, 1:] + disp[..., :-1, :-1]
+    return dxx.abs().mean() + dyy.abs().mean() + dxy.abs().mean()
+
+
+def _pyramid(x: torch.Tensor, s: int) -> torch.Tensor:
+    return x if s == 0 else F.avg_pool2d(x, 2**s)
+
+
+def _subsample(x: torch.Tensor, s: int) -> torch.Tensor:
+    # the no-input-depth indicator is subsampled, not pooled: pooling a 7 % pattern over 8×8
+    # blocks would mark almost every coarse pixel as "has input"
+    f = 2**s
+    return x[..., ::f, ::f]
+
+
+def _mask_at(mask: torch.Tensor | None, h: int, w: int, channel: int) -> torch.Tensor | None:
+    if mask is None:
+        return None
+    return F.interpolate(mask[:, channel : channel + 1], size=(h, w), mode="bilinear", align_corners=False)
+
+
+def _weighted_l1(a: torch.Tensor, b: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    diff = (a - b).abs().mean(1, keepdim=True)
+    return (diff * weight).sum() / weight.numel()
+
+
+@dataclass
+class PairInputs:
+    """One batch of consecutive frames at the depth-graph resolution (prev = 1, cur = 2)."""
+
+    rgb_prev: torch.Tensor  # [B,3,H,W] in 0..1
+    rgb_cur: torch.Tensor
+    sparse_prev: torch.Tensor  # [B,1,H,W] metres, 0 = missing
+    sparse_cur: torch.Tensor
+    k: torch.Tensor  # [B,3,3] intrinsics at H×W
+
+
+def photometric_loss(
+    pair: PairInputs,
+    depth_prev: torch.Tensor,
+    depth_cur: torch.Tensor,
+    prev_from_cur: torch.Tensor,
+    masks: list[torch.Tensor] | None = None,
+) -> torch.Tensor:
+    """Σ_s 1/(2s)·(masked L1 of both warp directions); masks[s] is [B,2,h_s,w_s] in 0..1
+    (channel 0 weights the synthesised current view, channel 1 the previous one)."""
+    cur_from_prev = invert_rigid(prev_from_cur)
+    h, w = pair.rgb_cur.shape[-2:]
+    total = depth_cur.sum() * 0.0
+    for s in range(SCALES):
+        img_prev, img_cur = _pyramid(pair.rgb_prev, s), _pyramid(pair.rgb_cur, s)
+        d_prev, d_cur = _pyramid(depth_prev, s), _pyramid(depth_cur, s)
+        hs, ws = img_cur.shape[-2:]
+        k = scale_intrinsics(pair.k, ws / w, hs / h)
+        no_input_prev = (_subsample(pair.sparse_prev, s) <= 0).to(img_cur.dtype)
+        no_input_cur = (_subsample(pair.sparse_cur, s) <= 0).to(img_cur.dtype)
+        mask = masks[s] if masks is not None else None
+        synth_cur, valid_cur = inverse_warp(img_prev, d_cur, prev_from_cur, k)
+        synth_prev, valid_prev = inverse_warp(img_cur, d_prev, cur_from_prev, k)
+        weight_cur = no_input_cur * valid_cur
+        weight_prev = no_input_prev * valid_prev
+        e_cur, e_prev = _mask_at(mask, hs, ws, 0), _mask_at(mask, hs, ws, 1)
+        if e_cur is not None and e_prev is not None:
+            weight_cur, weight_prev = weight_cur * e_cur, weight_prev * e_prev
+        scale = 1.0 / (2.0 * (s + 1))
+        total = total + scale * (_weighted_l1(synth_cur, img_cur, weight_cur) + _weighted_l1(synth_prev, img_prev, weight_prev))
+    return total
+
+
+def smoothness_loss(depths: list[torch.Tensor]) -> torch.Tensor:
+    total = depths[0].sum() * 0.0
+    for d in depths:
+        for s in range(SCALES):
+            total = total + second_order_smoothness(_pyramid(d, s)) / (2.0 * (s + 1))
+    return total / len(depths)
+
+
+def mask_regularisation(masks: list[torch.Tensor]) -> torch.Tensor:
+    total = masks[0].sum() * 0.0
+    for m in masks:
+        total = total + F.binary_cross_entropy(m.clamp(1e-6, 1 - 1e-6), torch.ones_like(m))
+    return total
+
+
+def total_loss(
+    pair: PairInputs,
+    depth_prev: torch.Tensor,
+    depth_cur: torch.Tensor,
+    gt_prev: torch.Tensor,
+    gt_cur: torch.Tensor,
+    prev_from_cur: torch.Tensor,
+    masks: list[torch.Tensor],
+    weights: dict[str, float] = WEIGHTS,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """The weighted sum and each term (for logging)."""
+    terms = {
+        "supervised": 0.5 * (supervised_loss(depth_prev, gt_prev) + supervised_loss(depth_cur, gt_cur)),
+        "photometric": photometric_loss(pair, depth_prev, depth_cur, prev_from_cur, masks),
+        "smoothness": smoothness_loss([depth_prev, depth_cur]),
+        "mask": mask_regularisation(masks),
+    }
+    loss = sum(weights[k] * v for k, v in terms.items())
+    return loss, {k: float(v.detach()) for k, v in terms.items()}

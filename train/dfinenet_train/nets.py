@@ -1,0 +1,255 @@
+"""The two configurations of DFineNet's depth and pose networks.
+
+Both take the contract's inputs and give its outputs (design §4): depth net (rgb normalised
+(x−0.5)/0.5, sparse = metres × input_scale) → depth in metres, with the output head inside
+the net; pose net (current | previous image, 6 channels) → [tx,ty,tz,rx,ry,rz] T_prev←cur,
+plus explainability masks at 4 scales for training only (2 channels: one per warp direction).
+
+- ``realtime``: re-architected for tract on 2 cores (measured with the runtime, see
+  benches/): strided stems, a slim encoder to 1/16, a decoder of 1×1 conv → nearest ×2 →
+  add skip → 3×3 (tract's bilinear Resize cost 8 ms of a 33 ms frame), a 1-channel head at
+  1/2 resolution upsampled ×2; pose: six stride-2 3×3 convs at half the depth resolution.
+  BatchNorm follows every conv and is folded into it at export.
+- ``paper``: Ma et al.'s depth completion net (separate RGB and sparse first convolutions,
+  ResNet-34 encoder without stem downsampling, transposed-convolution decoder with skips)
+  with DFineNet's change — the last layer's ReLU replaced by normalisation + ELU — and
+  SfMLearner's PoseExpNet. No pretrained weights (nothing is downloaded).
+
+DFineNet's head is used by both: depth = ELU(BN(conv(x))) + 1 + floor, so the depth is
+positive everywhere and linear (not saturating) for large values.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+DEPTH_FLOOR_M = 0.05
+POSE_SCALE = 0.01  # SfMLearner: small initial motions
+
+
+def conv_bn_relu(cin: int, cout: int, k: int = 3, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, k, stride, k // 2, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class DepthHead(nn.Module):
+    """DFineNet's output head: conv → BatchNorm → ELU, shifted to positive metres."""
+
+    def __init__(self, cin: int, k: int = 3, init_depth_m: float = 2.5):
+        super().__init__()
+        self.conv = nn.Conv2d(cin, 1, k, 1, k // 2, bias=False)
+        self.norm = nn.BatchNorm2d(1)
+        nn.init.constant_(self.norm.bias, init_depth_m - 1.0 - DEPTH_FLOOR_M)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.elu(self.norm(self.conv(x))) + (1.0 + DEPTH_FLOOR_M)
+
+
+def up_to(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """Nearest upsampling to `like`'s size (×2 when the sizes are even; any size works)."""
+    return F.interpolate(x, size=like.shape[-2:], mode="nearest")
+
+
+class RealtimeDepthNet(nn.Module):
+    def __init__(self, width: float = 1.0):
+        super().__init__()
+        c = [max(8, int(round(v * width))) for v in (16, 24, 32, 48, 64)]
+        c0 = c[0] + c[0] // 2
+        self.rgb_stem = conv_bn_relu(3, c[0], 3, 2)  # 1/2, separate first convs (Ma et al.)
+        self.sparse_stem = conv_bn_relu(1, c[0] // 2, 3, 2)
+        self.enc1 = conv_bn_relu(c0, c[1], 3, 2)  # 1/4
+        self.enc2 = nn.Sequential(conv_bn_relu(c[1], c[2], 3, 2), conv_bn_relu(c[2], c[2]))  # 1/8
+        self.enc3 = nn.Sequential(conv_bn_relu(c[2], c[4], 3, 2), conv_bn_relu(c[4], c[4]))  # 1/16
+        self.lat3 = nn.Conv2d(c[4], c[2], 1)
+        self.ref2 = conv_bn_relu(c[2], c[2])
+        self.lat2 = nn.Conv2d(c[2], c[1], 1)
+        self.ref1 = conv_bn_relu(c[1], c[1])
+        self.lat1 = nn.Conv2d(c[1], c0, 1)
+        self.ref0 = conv_bn_relu(c0, c0)
+        self.head = DepthHead(c0)
+
+    def forward(self, rgb: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([self.rgb_stem(rgb), self.sparse_stem(sparse)], 1)
+        e1 = self.enc1(x)
+        e2 = self.enc2(e1)
+        e3 = self.enc3(e2)
+        d2 = self.ref2(F.relu(up_to(self.lat3(e3), e2) + e2))
+        d1 = self.ref1(F.relu(up_to(self.lat2(d2), e1) + e1))
+        d0 = self.ref0(F.relu(up_to(self.lat1(d1), x) + x))
+        return up_to(self.head(d0), rgb)
+
+
+class MaskDecoder(nn.Module):
+    """Explainability masks (SfMLearner) from encoder features, finest first, 2 channels each."""
+
+    def __init__(self, chans: list[int], out_chans: int = 2):
+        super().__init__()
+        # chans: encoder widths from fine to coarse, one per mask scale
+        self.lat = nn.ModuleList(nn.Conv2d(chans[i + 1], chans[i], 1) for i in range(len(chans) - 1))
+        self.ref = nn.ModuleList(conv_bn_relu(ch, ch) for ch in chans[:-1])
+        self.pred = nn.ModuleList(nn.Conv2d(ch, out_chans, 3, 1, 1) for ch in chans)
+
+    def forward(self, feats: list[torch.Tensor]) -> list[torch.Tensor]:
+        x = feats[-1]
+        masks = [torch.sigmoid(self.pred[-1](x))]
+        for i in range(len(feats) - 2, -1, -1):
+            up = F.interpolate(self.lat[i](x), size=feats[i].shape[-2:], mode="nearest")
+            x = self.ref[i](F.relu(up + feats[i]))
+            masks.insert(0, torch.sigmoid(self.pred[i](x)))
+        return masks
+
+
+class RealtimePoseNet(nn.Module):
+    def __init__(self, width: float = 1.0, with_mask: bool = True):
+        super().__init__()
+        c = [max(8, int(round(v * width))) for v in (16, 32, 48, 64, 96, 128)]
+        layers, cin = [], 6
+        for cout in c:
+            layers.append(conv_bn_relu(cin, cout, 3, 2))
+            cin = cout
+        self.encoder = nn.ModuleList(layers)
+        self.pose = nn.Conv2d(c[-1], 6, 1)
+        nn.init.normal_(self.pose.weight, 0.0, 1e-3)
+        nn.init.zeros_(self.pose.bias)
+        # masks at 1/2, 1/4, 1/8, 1/16 of the pose input = 1/4 … 1/32 of the depth resolution;
+        # the photometric loss upsamples each to its scale
+        self.mask = MaskDecoder(c[:4]) if with_mask else None
+        self.export_pose_only = False
+
+    def forward(self, frames: torch.Tensor):
+        feats, x = [], frames
+        for layer in self.encoder:
+            x = layer(x)
+            feats.append(x)
+        pose = self.pose(x).mean((2, 3)) * POSE_SCALE
+        if self.export_pose_only or self.mask is None:
+            return pose
+        return pose, self.mask(feats[:4])
+
+
+# ---- paper configuration ----------------------------------------------------------------
+
+
+class BasicBlock(nn.Module):
+    def __init__(self, cin: int, cout: int, stride: int):
+        super().__init__()
+        self.conv1 = nn.Conv2d(cin, cout, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(cout)
+        self.conv2 = nn.Conv2d(cout, cout, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(cout)
+        self.down = None
+        if stride != 1 or cin != cout:
+            self.down = nn.Sequential(nn.Conv2d(cin, cout, 1, stride, bias=False), nn.BatchNorm2d(cout))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.bn2(self.conv2(F.relu(self.bn1(self.conv1(x)))))
+        return F.relu(y + (x if self.down is None else self.down(x)))
+
+
+def resnet_layer(cin: int, cout: int, blocks: int, stride: int) -> nn.Sequential:
+    return nn.Sequential(BasicBlock(cin, cout, stride), *(BasicBlock(cout, cout, 1) for _ in range(blocks - 1)))
+
+
+def convt_bn_relu(cin: int, cout: int, stride: int = 2) -> nn.Sequential:
+    return nn.Sequential(
+        nn.ConvTranspose2d(cin, cout, 3, stride, 1, output_padding=stride - 1, bias=False),
+        nn.BatchNorm2d(cout),
+        nn.ReLU(inplace=True),
+    )
+
+
+def _crop_cat(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    return torch.cat([a[..., : b.shape[-2], : b.shape[-1]], b], 1)
+
+
+class PaperDepthNet(nn.Module):
+    """Ma et al. (2019) self-supervised sparse-to-dense net, ResNet-34, input at full resolution."""
+
+    def __init__(self):
+        super().__init__()
+        self.conv1_d = conv_bn_relu(1, 16)
+        self.conv1_img = conv_bn_relu(3, 48)
+        self.conv2 = resnet_layer(64, 64, 3, 1)  # ResNet-34 layer1, no stem downsampling
+        self.conv3 = resnet_layer(64, 128, 4, 2)
+        self.conv4 = resnet_layer(128, 256, 6, 2)
+        self.conv5 = resnet_layer(256, 512, 3, 2)
+        self.conv6 = conv_bn_relu(512, 512, 3, 2)
+        self.convt5 = convt_bn_relu(512, 256)
+        self.convt4 = convt_bn_relu(768, 128)
+        self.convt3 = convt_bn_relu(384, 64)
+        self.convt2 = convt_bn_relu(192, 64)
+        self.convt1 = convt_bn_relu(128, 64, stride=1)
+        self.head = DepthHead(128)  # DFineNet: normalisation + ELU instead of the final ReLU
+
+    def forward(self, rgb: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
+        c1 = torch.cat([self.conv1_d(sparse), self.conv1_img(rgb)], 1)
+        c2 = self.conv2(c1)
+        c3 = self.conv3(c2)
+        c4 = self.conv4(c3)
+        c5 = self.conv5(c4)
+        c6 = self.conv6(c5)
+        y = _crop_cat(self.convt5(c6), c5)
+        y = _crop_cat(self.convt4(y), c4)
+        y = _crop_cat(self.convt3(y), c3)
+        y = _crop_cat(self.convt2(y), c2)
+        y = _crop_cat(self.convt1(y), c1)
+        return self.head(y)
+
+
+class PoseExpNet(nn.Module):
+    """SfMLearner's PoseExpNet for one source image, with a 2-channel explainability mask."""
+
+    def __init__(self, with_mask: bool = True):
+        super().__init__()
+        chans = [16, 32, 64, 128, 256, 256, 256]
+        ks = [7, 5, 3, 3, 3, 3, 3]
+        layers, cin = [], 6
+        for cout, k in zip(chans, ks):
+            layers.append(nn.Sequential(nn.Conv2d(cin, cout, k, 2, k // 2), nn.ReLU(inplace=True)))
+            cin = cout
+        self.encoder = nn.ModuleList(layers)
+        self.pose = nn.Conv2d(256, 6, 1)
+        nn.init.normal_(self.pose.weight, 0.0, 1e-3)
+        nn.init.zeros_(self.pose.bias)
+        self.with_mask = with_mask
+        if with_mask:
+            up = [256, 128, 64, 32, 16]
+            self.upconv = nn.ModuleList()
+            cin = 256
+            for cout in up:
+                self.upconv.append(nn.Sequential(nn.ConvTranspose2d(cin, cout, 4, 2, 1), nn.ReLU(inplace=True)))
+                cin = cout
+            self.pred = nn.ModuleList(nn.Conv2d(ch, 2, 3, 1, 1) for ch in (16, 32, 64, 128))
+        self.export_pose_only = False
+
+    def forward(self, frames: torch.Tensor):
+        feats, x = [], frames
+        for layer in self.encoder:
+            x = layer(x)
+            feats.append(x)
+        pose = self.pose(x).mean((2, 3)) * POSE_SCALE
+        if self.export_pose_only or not self.with_mask:
+            return pose
+        y, outs = feats[4], []
+        for i, up in enumerate(self.upconv):
+            y = up(y)
+            skip = feats[3 - i] if 3 - i >= 0 else None
+            if skip is not None:
+                y = y[..., : skip.shape[-2], : skip.shape[-1]]
+            if i >= 1:
+                outs.append(torch.sigmoid(self.pred[4 - i](y)))
+        return pose, outs[::-1]  # 1/2 … 1/16 of the pose input, finest first
+
+
+def build(config: str, with_mask: bool = True) -> tuple[nn.Module, nn.Module]:
+    """(depth net, pose net) of a named configuration."""
+    if config == "realtime":
+        return RealtimeDepthNet(), RealtimePoseNet(with_mask=with_mask)
+    if config == "paper":
+        return PaperDepthNet(), PoseExpNet(with_mask=with_mask)
+    raise ValueError(f"unknown config '{config}' (expected 'realtime' or 'paper')")
+
+
+# Resolution of each configuration: (depth H, W), (pose h, w).
+RESOLUTIONS = {"realtime": ((240, 320), (120, 160)), "paper": ((480, 640), (240, 320))}

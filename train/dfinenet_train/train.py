@@ -1,0 +1,142 @@
+"""Training CLI: ``python -m dfinenet_train.train --data SEQ [SEQ ...] --out RUN``.
+
+Adam (lr 1e-4, β (0.9, 0.999), weight decay 3e-4) and batch 8 as the paper; the sparse input
+is corrupted on the fly (``--sensor``, default a mix around the paper protocol). Resumable:
+``RUN/last.pt`` holds weights, optimiser, step and sampler state and is rewritten every
+``--checkpoint-every`` steps and at the end; ``--resume`` continues from it. Every step's losses
+go to ``RUN/losses.csv``; a progress bar shows the running loss.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import pickle
+import time
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from .data import PairSampler, TumSequence, load_sequence
+from .model import DFineNet
+
+log = logging.getLogger("dfinenet_train")
+
+
+def make_optimizer(model: torch.nn.Module, lr: float = 1e-4) -> torch.optim.Optimizer:
+    return torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.999), weight_decay=3e-4)
+
+
+def save_checkpoint(path: Path, model: DFineNet, opt, step: int, sampler: PairSampler, args: dict, elapsed_s: float) -> None:
+    tmp = path.with_suffix(".tmp")
+    torch.save(
+        {
+            "model": model.state_dict(),
+            "optimizer": opt.state_dict(),
+            "step": step,
+            "sampler_rng": pickle.dumps(sampler.rng.bit_generator.state),
+            "config": model.config,
+            "depth_size": model.depth_size,
+            "pose_size": model.pose_size,
+            "input_scale": model.input_scale,
+            "args": args,
+            "elapsed_s": elapsed_s,
+        },
+        tmp,
+    )
+    tmp.replace(path)  # a crash mid-write never leaves a half checkpoint
+
+
+def load_model(path: str | Path) -> tuple[DFineNet, dict]:
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    model = DFineNet(ckpt["config"], ckpt["input_scale"], ckpt["depth_size"], ckpt["pose_size"])
+    model.load_state_dict(ckpt["model"])
+    return model, ckpt
+
+
+def train(args: argparse.Namespace) -> dict:
+    torch.manual_seed(args.seed)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model = DFineNet(args.config, args.input_scale, args.depth_size, args.pose_size)
+    h, w = model.depth_size
+    seqs = [load_sequence(TumSequence.open(p), h, w) for p in args.data]
+    log.info("loaded %d sequences, %d frames at %dx%d", len(seqs), sum(s.rgb.shape[0] for s in seqs), w, h)
+    sampler = PairSampler(seqs, args.sensor, args.seed)
+    opt = make_optimizer(model, args.lr)
+    step, elapsed = 0, 0.0
+    ckpt_path = out / "last.pt"
+    if args.resume and ckpt_path.exists():
+        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        model.load_state_dict(ckpt["model"])
+        opt.load_state_dict(ckpt["optimizer"])
+        step, elapsed = ckpt["step"], ckpt.get("elapsed_s", 0.0)
+        sampler.rng.bit_generator.state = pickle.loads(ckpt["sampler_rng"])
+        log.info("resumed from %s at step %d", ckpt_path, step)
+    loss_file = (out / "losses.csv").open("a", newline="")
+    writer = csv.writer(loss_file)
+    if step == 0:
+        writer.writerow(["step", "loss", "supervised", "photometric", "smoothness", "mask", "seconds"])
+    model.train()
+    history = []
+    t0 = time.perf_counter()
+    bar = tqdm(range(step, args.steps), initial=step, total=args.steps, desc="train", disable=args.quiet)
+    for step in bar:
+        batch = sampler.batch(args.batch)
+        loss, terms, _, _ = model(batch)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        now = elapsed + time.perf_counter() - t0
+        writer.writerow([step + 1, f"{float(loss):.6f}", *(f"{terms[k]:.6f}" for k in ("supervised", "photometric", "smoothness", "mask")), f"{now:.1f}"])
+        history.append(float(loss))
+        bar.set_postfix(loss=f"{float(loss):.4f}", sup=f"{terms['supervised']:.4f}", pho=f"{terms['photometric']:.4f}")
+        if (step + 1) % args.checkpoint_every == 0:
+            loss_file.flush()
+            save_checkpoint(ckpt_path, model, opt, step + 1, sampler, vars(args), now)
+    loss_file.close()
+    total = elapsed + time.perf_counter() - t0
+    save_checkpoint(ckpt_path, model, opt, args.steps, sampler, vars(args), total)
+    summary = {"steps": args.steps, "seconds": total, "first_losses": history[:5], "last_losses": history[-5:]}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def size(s: str) -> tuple[int, int]:
+    h, w = s.lower().split("x")
+    return int(h), int(w)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m dfinenet_train.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", nargs="+", required=True, help="TUM-layout sequence folders")
+    ap.add_argument("--out", required=True, help="run folder (checkpoints, losses.csv)")
+    ap.add_argument("--config", default="realtime", choices=["realtime", "paper"])
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--batch", type=int, default=8)
+    ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--sensor", default="mix", help="paper, clean, lidar16/32/64, mix")
+    ap.add_argument("--input-scale", type=float, default=1.0 / 15.0, help="sparse input = metres × this (paper: 1/15 indoor)")
+    ap.add_argument("--depth-size", type=size, default=None, help="HxW of the depth net (config default)")
+    ap.add_argument("--pose-size", type=size, default=None, help="hxw of the pose net (config default)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    ap.add_argument("--checkpoint-every", type=int, default=100)
+    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--quiet", action="store_true")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    summary = train(parser().parse_args(argv))
+    log.info("done: %s", json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,75 @@
+"""The losses behave as the paper's definitions require, on real simulated frames."""
+
+import numpy as np
+import pytest
+import torch
+
+from dfinenet_train import losses
+from dfinenet_train.data import TumSequence, load_sequence
+from dfinenet_train.geometry import inverse_warp, pose_vec_to_matrix
+
+
+def _pair(seq_path, i=5):
+    seq = TumSequence.open(seq_path)
+    s = load_sequence(seq, 240, 320)
+    prev, cur = seq.world_from_cam[i - 1], seq.world_from_cam[i]
+    prev_from_cur = torch.from_numpy(np.linalg.inv(prev) @ cur).float()[None]
+    rgb = s.rgb[[i - 1, i]].float() / 255.0
+    gt = s.gt[[i - 1, i]]
+    zeros = torch.zeros_like(gt[:1])
+    pair = losses.PairInputs(rgb[:1], rgb[1:], zeros, zeros, torch.from_numpy(s.k).float()[None])
+    return pair, gt[:1], gt[1:], prev_from_cur
+
+
+def test_photometric_loss_is_near_zero_with_true_depth_and_pose_and_grows_with_pose_error(clean_sim_sequence):
+    pair, d_prev, d_cur, t_true = _pair(clean_sim_sequence)
+    # full resolution: the synthesised view equals the real one except at occlusions
+    synth, valid = inverse_warp(pair.rgb_prev, d_cur, t_true, pair.k)
+    residual = (synth - pair.rgb_cur).abs().mean(1, keepdim=True)[valid > 0]
+    assert float(residual.median()) < 1e-4, float(residual.median())
+    true = float(losses.photometric_loss(pair, d_prev, d_cur, t_true))
+    errors = []
+    for eps in (0.003, 0.01, 0.03, 0.1):
+        t = t_true.clone()
+        t[:, :3, :3] = pose_vec_to_matrix(torch.tensor([[0.0, 0.0, 0.0, eps, -eps, eps]]))[:, :3, :3] @ t[:, :3, :3]
+        t[:, :3, 3] += eps
+        errors.append(float(losses.photometric_loss(pair, d_prev, d_cur, t)))
+    # what is left with the truth: occlusion edges, and coarse scales where pooled depth
+    # mixes foreground and background (measured 0.023; identity pose gives ~0.12)
+    assert true < 0.03, true
+    assert true < errors[0] < errors[1] < errors[2] < errors[3], (true, errors)
+    assert errors[1] > 3 * true, (true, errors)
+
+
+def test_photometric_loss_counts_only_pixels_without_input_depth(sim_sequence):
+    pair, d_prev, d_cur, t = _pair(sim_sequence)
+    wrong = d_cur * 1.5  # a wrong depth everywhere
+    base = float(losses.photometric_loss(pair, d_prev, wrong, t))
+    full = losses.PairInputs(pair.rgb_prev, pair.rgb_cur, torch.ones_like(d_prev), torch.ones_like(d_cur), pair.k)
+    # every pixel has input depth → nothing left to compare
+    assert base > 0
+    assert float(losses.photometric_loss(full, d_prev, wrong, t)) == 0.0
+
+
+def test_smoothness_is_zero_on_any_plane_and_positive_on_a_bump():
+    h, w = 48, 64
+    v, u = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij")
+    # a tilted plane n·X = d seen by a pinhole camera has inverse depth affine in (u, v)
+    inv = 0.3 + 0.002 * u - 0.001 * v
+    plane = (1.0 / inv)[None, None]
+    assert float(losses.second_order_smoothness(plane)) < 1e-12
+    bump = plane.clone()
+    bump[..., 20:28, 30:40] *= 0.8
+    assert float(losses.second_order_smoothness(bump)) > 1e-3
+
+
+def test_supervised_loss_ignores_missing_ground_truth():
+    gt = torch.tensor([[[[2.0, 0.0], [float("nan"), 4.0]]]])
+    pred = torch.tensor([[[[3.0, 100.0], [-50.0, 4.0]]]])
+    assert float(losses.supervised_loss(pred, gt)) == pytest.approx(0.5)  # (1² + 0²)/2
+    assert float(losses.supervised_loss(pred, torch.zeros_like(gt))) == 0.0
+
+
+def test_mask_regularisation_prefers_ones():
+    ones, halves = [torch.ones(1, 2, 4, 4)], [torch.full((1, 2, 4, 4), 0.5)]
+    assert float(losses.mask_regularisation(ones)) < 1e-5 < float(losses.mask_regularisation(halves))
