@@ -241,18 +241,24 @@ def resize_depth(depth: np.ndarray, h: int, w: int) -> np.ndarray:
 
 @dataclass
 class LoadedSequence:
-    """One sequence at the model resolution, in memory."""
+    """One sequence in memory: images and supervision at the model resolution, ground truth
+    also at the sensor resolution, where the sensor models corrupt it (as a real sensor
+    would) before the runtime's own downsampling — so training sees what deployment sees
+    (density after the block reduction, and its nearest-surface bias on noisy samples)."""
 
     name: str
-    rgb: torch.Tensor  # [N,3,H,W] uint8
-    gt: torch.Tensor  # [N,1,H,W] float32 metres, 0 = missing
+    rgb: torch.Tensor  # [N,3,H,W] uint8, area-resized
+    gt: torch.Tensor  # [N,1,H,W] float32 metres, 0 = missing (nearest valid surface)
+    gt_sensor: torch.Tensor  # [N,h_s,w_s] float16 metres at the sensor resolution
     k: np.ndarray  # 3×3 at H×W
-    folder_sensors: dict[str, torch.Tensor]  # name → [N,1,H,W]
+    k_sensor: np.ndarray  # 3×3 at the sensor resolution
+    folder_sensors: dict[str, torch.Tensor]  # name → [N,1,H,W], already at H×W
 
 
 def load_sequence(seq: TumSequence, h: int, w: int, folder_sensors: tuple[str, ...] = ("stereo", "tof")) -> LoadedSequence:
     rgb = np.stack([(resize_rgb(seq.read_rgb(i), h, w) * 255.0 + 0.5).astype(np.uint8) for i in range(len(seq))])
-    gt = np.stack([resize_depth(seq.read_depth(i), h, w) for i in range(len(seq))])[:, None]
+    gt_sensor = np.stack([seq.read_depth(i) for i in range(len(seq))])
+    gt = np.stack([resize_depth(d, h, w) for d in gt_sensor])[:, None]
     from .geometry import scale_intrinsics
 
     k = scale_intrinsics(torch.from_numpy(seq.k), w / seq.size[0], h / seq.size[1]).numpy()
@@ -260,11 +266,12 @@ def load_sequence(seq: TumSequence, h: int, w: int, folder_sensors: tuple[str, .
     for name in folder_sensors:
         if name in seq.sensors:
             sens[name] = torch.from_numpy(np.stack([resize_depth(seq.read_sensor(name, i), h, w) for i in range(len(seq))])[:, None])
-    return LoadedSequence(seq.root.name, torch.from_numpy(rgb), torch.from_numpy(gt), k, sens)
+    return LoadedSequence(seq.root.name, torch.from_numpy(rgb), torch.from_numpy(gt), torch.from_numpy(gt_sensor.astype(np.float16)), k, seq.k.copy(), sens)
 
 
 class PairSampler:
-    """Random consecutive pairs from in-memory sequences, sparse input corrupted on the fly."""
+    """Random consecutive pairs from in-memory sequences, sparse input corrupted on the fly
+    at the sensor resolution and reduced to the model's as the runtime does."""
 
     def __init__(self, sequences: list[LoadedSequence], sensor: str = "mix", seed: int = 0, folder_sensor_p: float = 0.15):
         self.seqs = [s for s in sequences if s.rgb.shape[0] >= 2]
@@ -277,7 +284,9 @@ class PairSampler:
         if self.sensor == "mix" and s.folder_sensors and self.rng.random() < self.folder_sensor_p:
             name = list(s.folder_sensors)[self.rng.integers(len(s.folder_sensors))]
             return s.folder_sensors[name][i, 0].numpy()
-        return sensors.apply(self.sensor, s.gt[i, 0].numpy(), s.k, self.rng)
+        h, w = s.gt.shape[-2:]
+        measured = sensors.apply(self.sensor, s.gt_sensor[i].float().numpy(), s.k_sensor, self.rng)
+        return resize_depth(measured, h, w)
 
     def batch(self, n: int) -> dict[str, torch.Tensor]:
         out: dict[str, list] = {k: [] for k in ("rgb_prev", "rgb_cur", "sparse_prev", "sparse_cur", "gt_prev", "gt_cur", "k")}

@@ -71,6 +71,10 @@ def train(args: argparse.Namespace) -> dict:
     opt = make_optimizer(model, args.lr)
     step, elapsed = 0, 0.0
     ckpt_path = out / "last.pt"
+    if args.init and not (args.resume and ckpt_path.exists()):
+        # fine-tuning: weights from another run, fresh optimiser and step count
+        model.load_state_dict(torch.load(args.init, map_location="cpu", weights_only=False)["model"])
+        log.info("initialised from %s", args.init)
     if args.resume and ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         model.load_state_dict(ckpt["model"])
@@ -128,6 +132,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--checkpoint-every", type=int, default=100)
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--init", default=None, help="start from this checkpoint's weights (fine-tuning)")
     ap.add_argument("--quiet", action="store_true")
     return ap
 

@@ -4,7 +4,8 @@
 //! the machine; writes JSON; prints PASS/FAIL against `benches/latency_budget.json` and exits
 //! 1 on FAIL (not in `--smoke` mode, which only checks that everything runs).
 //!
-//! `cargo run --release -p dfinenet-benches --bin latency -- --api rust --pace flat`
+//! `$CARGO_TARGET_DIR/release/latency --api rust --pace flat` (after `cargo build --release --workspace --bins`;
+//! `scripts/bench-report.sh` runs the whole set). Default graphs: the shipped model.
 
 use std::ffi::CString;
 use std::path::PathBuf;
@@ -38,10 +39,11 @@ enum Pace {
 #[derive(Parser)]
 #[command(about = "Frame latency of the DFineNet-RT engine against the budget")]
 struct Args {
-    /// Depth graph (default: benches/models/candidate_depth.onnx).
+    /// Depth graph (default: the shipped model, models/dfinenet-rt/depth.onnx; the
+    /// random-weight candidates are in benches/models/).
     #[arg(long)]
     depth: Option<PathBuf>,
-    /// Pose graph (default: benches/models/candidate_pose.onnx).
+    /// Pose graph (default: models/dfinenet-rt/pose.onnx).
     #[arg(long)]
     pose: Option<PathBuf>,
     /// Which API to drive.
@@ -161,7 +163,9 @@ impl Driver {
         }
     }
 
-    fn process(&mut self, f: &Recorded, w: u32, h: u32, ts: u64, out: &mut [f32]) -> Result<(), String> {
+    /// Runs one frame; returns the time inside the graphs when the API reports stage timings
+    /// (the Rust API: whole call minus our pre- and postprocessing).
+    fn process(&mut self, f: &Recorded, w: u32, h: u32, ts: u64, out: &mut [f32]) -> Result<Option<Duration>, String> {
         let intrinsics = Intrinsics {
             fx_px: 517.3 * f64::from(w) / 640.0,
             fy_px: 516.5 * f64::from(h) / 480.0,
@@ -177,7 +181,7 @@ impl Driver {
                     intrinsics,
                 };
                 e.process(&frame, &mut DepthOut { model_res: out, sensor_res: None })
-                    .map(|_| ())
+                    .map(|r| Some(r.timings.total.saturating_sub(r.timings.preprocess + r.timings.postprocess)))
                     .map_err(|e| e.to_string())
             }
             Driver::C(e) => {
@@ -208,7 +212,7 @@ impl Driver {
                 // SAFETY: all pointers valid for the call.
                 let status = unsafe { dfinenet::dfn_engine_process(*e, &frame, &dout, result.as_mut_ptr()) };
                 if status == dfinenet::DFN_STATUS_OK {
-                    Ok(())
+                    Ok(None)
                 } else {
                     // SAFETY: static string.
                     Err(unsafe { std::ffi::CStr::from_ptr(dfinenet::dfn_status_str(status)) }
@@ -240,6 +244,9 @@ struct Report {
     warmup_frames: u64,
     frames: u64,
     p50_ms: f64,
+    /// Inside the two graphs (run concurrently), Rust API only.
+    graphs_p50_ms: Option<f64>,
+    graphs_p99_ms: Option<f64>,
     p90_ms: f64,
     p99_ms: f64,
     p999_ms: f64,
@@ -258,9 +265,9 @@ struct Report {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let budget: Budget = serde_json::from_str(&std::fs::read_to_string(&args.config)?)?;
-    let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models");
-    let depth = args.depth.clone().unwrap_or_else(|| models.join("candidate_depth.onnx"));
-    let pose = args.pose.clone().unwrap_or_else(|| models.join("candidate_pose.onnx"));
+    let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("models").join("dfinenet-rt");
+    let depth = args.depth.clone().unwrap_or_else(|| shipped.join("depth.onnx"));
+    let pose = args.pose.clone().unwrap_or_else(|| shipped.join("pose.onnx"));
     let (w, h) = (budget.sensor_width, budget.sensor_height);
     let frames = args.frames.unwrap_or(budget.frames);
     let recorded = record(w, h, 16)?;
@@ -269,6 +276,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut out = vec![0.0f32; (mw * mh) as usize];
     let period = Duration::from_secs_f64(1.0 / budget.camera_rate_hz);
     let mut hist = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
+    let mut graphs = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
     let mut ts = 1_000_000u64;
     for k in 0..budget.warmup_frames {
         ts += period.as_micros() as u64;
@@ -285,8 +293,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         ts += period.as_micros() as u64;
         let t0 = Instant::now();
-        driver.process(&recorded[k as usize % recorded.len()], w, h, ts, &mut out)?;
+        let in_graphs = driver.process(&recorded[k as usize % recorded.len()], w, h, ts, &mut out)?;
         hist.record(t0.elapsed().as_micros().max(1) as u64)?;
+        if let Some(g) = in_graphs {
+            graphs.record(g.as_micros().max(1) as u64)?;
+        }
     }
     let cpu = process_cpu_seconds() - cpu0;
     let ms = |q: f64| hist.value_at_quantile(q) as f64 / 1000.0;
@@ -308,6 +319,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         warmup_frames: budget.warmup_frames,
         frames,
         p50_ms: ms(0.5),
+        graphs_p50_ms: (!graphs.is_empty()).then(|| graphs.value_at_quantile(0.5) as f64 / 1000.0),
+        graphs_p99_ms: (!graphs.is_empty()).then(|| graphs.value_at_quantile(0.99) as f64 / 1000.0),
         p90_ms: ms(0.9),
         p99_ms: p99,
         p999_ms: ms(0.999),

@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""Merges one benchmark run (scripts/bench-report.sh) into benches/report/latest.{json,md}:
+our latency binary (Rust API flat and at camera rate, C API flat) against ONNX Runtime on the
+same graphs and frames, the ours/ORT ratios for p50 and p99, and achieved GFLOP/s against
+this CPU's peak."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from onnx_flops import cpu_peak_gflops, graph_flops  # noqa: E402
+
+run_dir, out_dir = Path(sys.argv[1]), Path(sys.argv[2])
+ours = {k: json.loads((run_dir / f"latency_{k}.json").read_text()) for k in ("rust_flat", "rust_camera", "c_flat")}
+ort = json.loads((run_dir / "ort.json").read_text())
+depth, pose = ours["rust_flat"]["depth_model"], ours["rust_flat"]["pose_model"]
+flops = {"depth": graph_flops(depth), "pose": graph_flops(pose)}
+gflop = (flops["depth"] + flops["pose"]) / 1e9
+peak = cpu_peak_gflops()
+seq, conc = ort["sequential_2_threads"]["frame"], ort["concurrent_2x1_thread"]["frame"]
+best = min((seq, conc), key=lambda f: f["p50_ms"])
+rf = ours["rust_flat"]
+report = {
+    "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+    "machine": rf["machine"],
+    "peak": peak,
+    "graphs": {"depth": depth, "pose": pose, "gflop_per_frame": {"depth": flops["depth"] / 1e9, "pose": flops["pose"] / 1e9}},
+    "ours": ours,
+    "onnxruntime": ort,
+    "ratios_ours_over_ort": {
+        "whole_frame_vs_ort_sequential": {"p50": rf["p50_ms"] / seq["p50_ms"], "p99": rf["p99_ms"] / seq["p99_ms"]},
+        "whole_frame_vs_ort_concurrent": {"p50": rf["p50_ms"] / conc["p50_ms"], "p99": rf["p99_ms"] / conc["p99_ms"]},
+        "graphs_only_vs_ort_best": {"p50": rf["graphs_p50_ms"] / best["p50_ms"], "p99": rf["graphs_p99_ms"] / best["p99_ms"]},
+    },
+    "gflops_achieved": {
+        "ours_graphs_p50": gflop / (rf["graphs_p50_ms"] / 1e3),
+        "ort_sequential_p50": gflop / (seq["p50_ms"] / 1e3),
+        "ort_concurrent_p50": gflop / (conc["p50_ms"] / 1e3),
+    },
+}
+out_dir.mkdir(parents=True, exist_ok=True)
+(out_dir / "latest.json").write_text(json.dumps(report, indent=2) + "\n")
+
+m = rf["machine"]
+lines = [
+    "# Benchmark report",
+    "",
+    f"Written by `scripts/bench-report.sh` on {report['date_utc']} UTC. Machine: {m['cpu_model']}, {m['cores']} cores, "
+    f"{' '.join(m['simd_flags'])}, kernel {m['kernel']}. Graphs: `{Path(depth).parent.name}/` "
+    f"({report['graphs']['gflop_per_frame']['depth']:.2f} GFLOP depth + {report['graphs']['gflop_per_frame']['pose']:.2f} GFLOP pose per frame). "
+    f"Frames: 640×480 simulated room (seed 77, paper sensor), {rf['warmup_frames']} warm-up, then {rf['frames']} measured per line; one run per line.",
+    "",
+    "## Latency against the budget (p99 ≤ {:.0} ms)".format(rf["budget_p99_ms"]),
+    "",
+    "| run | p50 (ms) | p90 | p99 | p99.9 | max | jitter σ | CPU ms/frame | peak RSS (MiB) | verdict |",
+    "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+]
+for name, r in ours.items():
+    lines.append(f"| {name.replace('_', ' ')} | {r['p50_ms']:.2f} | {r['p90_ms']:.2f} | {r['p99_ms']:.2f} | {r['p999_ms']:.2f} | {r['max_ms']:.2f} | {r['jitter_std_ms']:.2f} | {r['cpu_ms_per_frame']:.1f} | {r['peak_rss_mib']:.0f} | {r['verdict']} |")
+lines += [
+    "",
+    f"## Side by side with ONNX Runtime {ort['onnxruntime']} (CPU provider, same graphs, same frames, same invocation)",
+    "",
+    "| run | p50 (ms) | p99 (ms) | max (ms) | what is timed |",
+    "|---|---:|---:|---:|---|",
+    f"| ours, Rust API, whole frame | {rf['p50_ms']:.2f} | {rf['p99_ms']:.2f} | {rf['max_ms']:.2f} | resize 640×480 → model inputs, both graphs concurrently, output copy |",
+    f"| ours, inside the graphs | {rf['graphs_p50_ms']:.2f} | {rf['graphs_p99_ms']:.2f} | – | whole frame minus our pre/postprocessing |",
+    f"| ORT sequential, 2 intra-op threads | {seq['p50_ms']:.2f} | {seq['p99_ms']:.2f} | {seq['max_ms']:.2f} | depth then pose, model-resolution inputs prepared beforehand |",
+    f"| ORT concurrent, 2 sessions × 1 thread | {conc['p50_ms']:.2f} | {conc['p99_ms']:.2f} | {conc['max_ms']:.2f} | both graphs at once on two threads |",
+    "",
+    "| ratio ours / ORT | p50 | p99 |",
+    "|---|---:|---:|",
+]
+for k, v in report["ratios_ours_over_ort"].items():
+    lines.append(f"| {k.replace('_', ' ')} | {v['p50']:.2f} | {v['p99']:.2f} |")
+g = report["gflops_achieved"]
+lines += [
+    "",
+    "## Achieved GFLOP/s against peak",
+    "",
+    f"Peak: {peak['cores']} cores × {peak['simd_lanes_f32']} f32 lanes × {peak['fma_units']} FMA/cycle × 2 × {peak['clock_ghz']:.2f} GHz = **{peak['peak_gflops']:.0f} GFLOP/s** ({peak['assumption']}). "
+    f"FLOPs: convolutions only, 2 per multiply-add ({gflop:.2f} GFLOP per frame).",
+    "",
+    "| engine | GFLOP/s at p50 | % of peak |",
+    "|---|---:|---:|",
+    f"| ours (tract 0.23.10), graphs only | {g['ours_graphs_p50']:.1f} | {100 * g['ours_graphs_p50'] / peak['peak_gflops']:.0f} % |",
+    f"| ORT sequential | {g['ort_sequential_p50']:.1f} | {100 * g['ort_sequential_p50'] / peak['peak_gflops']:.0f} % |",
+    f"| ORT concurrent | {g['ort_concurrent_p50']:.1f} | {100 * g['ort_concurrent_p50'] / peak['peak_gflops']:.0f} % |",
+    "",
+]
+(out_dir / "latest.md").write_text("\n".join(lines))
+print("\n".join(lines))
