@@ -14,6 +14,7 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
 bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/release/dfinenet}"
 [ -x "$bin" ] || { echo "no $bin: cargo build --release --workspace --bins --locked" >&2; exit 1; }
 out="${1:-/var/tmp/dfinenet-model-card}"
+model="${DFINENET_MODEL:-models/dfinenet-rt}"   # the files the binary embeds; read from disk so a rebuild is not needed
 mkdir -p "$out"
 
 # scene seed motion: the test split (training used seeds 100–116, see MODEL_CARD.md)
@@ -25,9 +26,29 @@ for spec in "${split[@]}"; do
     --motion "$motion" --sensor paper --intrinsics fr1 --moving 1 >/dev/null
   for input in paper clean; do
     name="$(basename "$seq")_$input"
-    "$bin" run --input "$seq" --out "$out/run_$name" --corrupt "$input" --seed 1 --quiet >/dev/null
+    "$bin" run --input "$seq" --out "$out/run_$name" --model "$model" --corrupt "$input" --seed 1 --quiet >/dev/null
     "$bin" eval --gt "$seq" --pred "$out/run_$name" --baselines --json "$out/eval_$name.json" >/dev/null
     echo "scored $name" >&2
   done
 done
+# One real frame: KITTI depth completion 2011_09_26 drive 0001 frame 5 (CC BY-NC-SA; read in
+# place from the shared data folder, never copied into the project), laid out as a one-frame
+# TUM folder of symbolic links: RGB image_02, its projected Velodyne scan as the sensor input,
+# the annotated ground truth as depth.
+kitti="${DFINENET_KITTI:-$PWD/../shared/data/kitti_dc_2011_09_26_drive_0001_sync_0000000005}"
+if [ -d "$kitti" ]; then
+  k="$out/kitti_frame5"
+  rm -rf "$k"; mkdir -p "$k/rgb" "$k/depth" "$k/sparse_velodyne"
+  ln -s "$kitti/raw/2011_09_26/2011_09_26_drive_0001_sync/image_02/data/0000000005.png" "$k/rgb/0.000000.png"
+  ln -s "$kitti/data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png" "$k/depth/0.000000.png"
+  ln -s "$kitti/data_depth_velodyne/train/2011_09_26_drive_0001_sync/proj_depth/velodyne_raw/image_02/0000000005.png" "$k/sparse_velodyne/0.000000.png"
+  echo "0.000000 rgb/0.000000.png" >"$k/rgb.txt"
+  echo "0.000000 depth/0.000000.png" >"$k/depth.txt"
+  printf 'width 1242\nheight 375\nfx 721.5377\nfy 721.5377\ncx 609.5593\ncy 172.8540\ndepth_factor 256\n' >"$k/calibration.txt"
+  "$bin" run --input "$k" --out "$out/run_kitti_velodyne" --model "$model" --sensor velodyne --quiet >/dev/null
+  "$bin" eval --gt "$k" --pred "$out/run_kitti_velodyne" --baselines --json "$out/eval_kitti_velodyne.json" >/dev/null
+  echo "scored kitti_velodyne" >&2
+else
+  echo "no KITTI frame at $kitti: skipped" >&2
+fi
 python3 scripts/model_card_table.py "$out" | tee "$out/summary.md"

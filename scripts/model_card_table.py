@@ -27,7 +27,7 @@ def rows(names, inp):
     return "\n".join(lines)
 
 
-seqs = sorted({k.rsplit("_", 1)[0] for k in reports})
+seqs = sorted({k.rsplit("_", 1)[0] for k in reports if not k.startswith("kitti")})
 indoor = [s for s in seqs if not s.startswith("street")]
 street = [s for s in seqs if s.startswith("street")]
 labels = {"paper": "paper protocol (7 %, σ = 0.5·D)", "clean": "clean sparse input (7 %, no noise)"}
@@ -44,3 +44,6 @@ for s in seqs:
     o = reports[f"{s}_paper"]["ours"]
     p, i = o["pose"], o["identity_pose"]
     print(f"| {s} | {p['ate_rmse_m']:.3f} | {i['ate_rmse_m']:.3f} | {p['rpe_trans_rmse_m']:.4f} | {i['rpe_trans_rmse_m']:.4f} | {p['rpe_rot_rmse_deg']:.3f} | {i['rpe_rot_rmse_deg']:.3f} |")
+if "kitti_velodyne" in reports:
+    print("\n**Depth, one real KITTI frame (2011_09_26 drive 0001 frame 5, its Velodyne scan as input; outdoor, out of the training domain)**\n")
+    print(rows(["kitti"], "velodyne"))

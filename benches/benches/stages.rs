@@ -1,5 +1,5 @@
 //! Per-stage benches (criterion): preprocessing, depth output resampling, the depth graph
-//! alone and the whole frame, on the real-time candidate graphs and 640×480 frames.
+//! alone and the whole frame, on the shipped real-time model (models/dfinenet-rt) and 640×480 frames.
 //! `cargo bench -p dfinenet-benches --bench stages`
 
 use std::hint::black_box;
@@ -10,8 +10,8 @@ use dfinenet_runtime::preprocess::{resample_plane, rgb_to_normalised_chw, sparse
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource};
 use dfinenet_tests::SyntheticFrame;
 
-fn candidate(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models").join(name)
+fn shipped(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("models").join("dfinenet-rt").join(name)
 }
 
 fn preprocessing(c: &mut Criterion) {
@@ -43,15 +43,15 @@ fn preprocessing(c: &mut Criterion) {
 
 fn graphs(c: &mut Criterion) {
     let config = EngineConfig::new(
-        ModelSource::path(candidate("candidate_depth.onnx")),
-        ModelSource::path(candidate("candidate_pose.onnx")),
+        ModelSource::path(shipped("depth.onnx")),
+        ModelSource::path(shipped("pose.onnx")),
     );
-    let mut engine = Engine::new(config).unwrap_or_else(|e| panic!("candidate graphs: {e}"));
+    let mut engine = Engine::new(config).unwrap_or_else(|e| panic!("shipped model: {e}"));
     let (w, h) = engine.depth_size();
     let mut out = vec![0.0f32; (w * h) as usize];
     let frames: Vec<SyntheticFrame> = (0..4).map(|k| SyntheticFrame::new(640, 480, k)).collect();
     let mut ts = 0u64;
-    let mut g = c.benchmark_group("engine (candidate graphs, 640x480 in)");
+    let mut g = c.benchmark_group("engine (shipped model, 640x480 in)");
     g.sample_size(30);
     g.bench_function("depth graph only (no previous frame)", |b| {
         b.iter(|| {

@@ -63,6 +63,20 @@ pub struct EvalReport {
 #[derive(Deserialize)]
 struct RunJson {
     sparse_input: SparseInput,
+    #[serde(default = "default_factor")]
+    depth_factor: f64,
+}
+
+fn default_factor() -> f64 {
+    DEPTH_FACTOR
+}
+
+fn read_run_json(pred: &Path) -> Result<Option<RunJson>, String> {
+    let p = pred.join("run.json");
+    if !p.exists() {
+        return Ok(None);
+    }
+    serde_json::from_str(&read_text(&p)?).map(Some).map_err(|e| format!("{}: {e}", p.display()))
 }
 
 pub fn run(args: EvalArgs) -> Result<(), Box<dyn std::error::Error>> {
@@ -98,7 +112,7 @@ fn predicted_depth_files(pred: &Path) -> Result<HashMap<String, PathBuf>, String
     Ok(out)
 }
 
-fn read_depth_png(path: &Path, w: u32, h: u32) -> Result<Vec<f32>, String> {
+fn read_depth_png(path: &Path, w: u32, h: u32, factor: f64) -> Result<Vec<f32>, String> {
     let img = read_png(path).map_err(|e| e.to_string())?;
     if (img.width, img.height) != (w, h) || img.channels != 1 || img.bit_depth != 16 {
         return Err(format!(
@@ -110,19 +124,17 @@ fn read_depth_png(path: &Path, w: u32, h: u32) -> Result<Vec<f32>, String> {
             img.bit_depth
         ));
     }
-    Ok(img.samples.iter().map(|&v| (f64::from(v) / DEPTH_FACTOR) as f32).collect())
+    Ok(img.samples.iter().map(|&v| (f64::from(v) / factor) as f32).collect())
 }
 
 pub fn evaluate(args: &EvalArgs) -> Result<EvalReport, String> {
     let seq = open_sequence(&args.gt, args.intrinsics.as_deref())?;
     let n = args.frames.unwrap_or(seq.frames.len()).min(seq.frames.len());
     let cam = seq.calibration.camera;
-    let input = match (&args.sensor, &args.corrupt, &args.pred) {
-        (None, None, Some(pred)) if pred.join("run.json").exists() => {
-            let p = pred.join("run.json");
-            let run: RunJson = serde_json::from_str(&read_text(&p)?).map_err(|e| format!("{}: {e}", p.display()))?;
-            Some(run.sparse_input)
-        }
+    let run_json = args.pred.as_deref().map(read_run_json).transpose()?.flatten();
+    let factor = run_json.as_ref().map_or(DEPTH_FACTOR, |r| r.depth_factor);
+    let input = match (&args.sensor, &args.corrupt, run_json) {
+        (None, None, Some(run)) => Some(run.sparse_input),
         (None, None, _) if !args.baselines => None,
         (s, c, _) => Some(SparseInput::from_flags(s.as_deref(), c.as_deref(), args.seed)?),
     };
@@ -146,7 +158,7 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport, String> {
                     f.depth.display()
                 )
             })?;
-            ours.add_depth(&read_depth_png(path, cam.width, cam.height)?, &gt);
+            ours.add_depth(&read_depth_png(path, cam.width, cam.height, factor)?, &gt);
         }
         if let (true, Some(i)) = (args.baselines, &input) {
             let rgb = seq.rgb(k).map_err(|e| e.to_string())?;

@@ -18,7 +18,9 @@ use crate::input::{intrinsics, SparseInput};
 use crate::report::{self, Latency};
 use crate::shipped;
 
-/// PNG units per metre of the written depth (TUM's factor).
+/// PNG units per metre of written depth when nothing else is known (TUM's factor). A run
+/// writes with its input sequence's factor (calibration.txt: 5000 indoors, 256 for KITTI-like
+/// outdoor ranges up to 256 m) and records it in run.json.
 pub const DEPTH_FACTOR: f64 = 5000.0;
 
 #[derive(Args, Debug)]
@@ -63,6 +65,8 @@ pub struct RunSummary {
     pub frames: usize,
     pub sensor_size: (u32, u32),
     pub model_size: (u32, u32),
+    /// PNG units per metre of depth/*.png.
+    pub depth_factor: f64,
     pub latency_ms: Latency,
     pub metrics: Option<report::Metrics>,
 }
@@ -92,9 +96,11 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
     std::fs::create_dir_all(&depth_dir).map_err(|e| format!("{}: {e}", depth_dir.display()))?;
 
     let (mw, mh) = engine.depth_size();
+    let factor = seq.calibration.depth_factor;
     let mut model_depth = vec![0.0f32; (mw * mh) as usize];
     let mut sensor_depth = vec![0.0f32; (w * h) as usize];
-    let mut depth_list = String::from("# depth maps predicted by dfinenet run\n# timestamp filename\n");
+    let mut depth_list =
+        format!("# depth maps predicted by dfinenet run, {factor} PNG units per metre\n# timestamp filename\n");
     let mut trajectory =
         String::from("# dfinenet run: T_world<-cam, world = first camera\n# timestamp tx ty tz qx qy qz qw\n");
     let mut timings =
@@ -124,7 +130,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
             .map_err(|e| format!("{}: {e}", f.rgb.display()))?;
         let name = format!("{}.png", timestamp_name(f.timestamp_s));
         let png = depth_dir.join(&name);
-        write_gray16(&png, w, h, &dfinenet_sim::sequence::encode_depth(&sensor_depth, DEPTH_FACTOR))
+        write_gray16(&png, w, h, &dfinenet_sim::sequence::encode_depth(&sensor_depth, factor))
             .map_err(|e| e.to_string())?;
         let _ = writeln!(depth_list, "{} depth/{name}", timestamp_name(f.timestamp_s));
         let _ = write_tum_line(&mut trajectory, f.timestamp_s, &r.world_from_current);
@@ -162,6 +168,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
         frames: n,
         sensor_size: (w, h),
         model_size: (mw, mh),
+        depth_factor: factor,
         latency_ms: Latency::of(&totals_ms),
         metrics: scores.finish(),
     };

@@ -30,8 +30,6 @@ from .data import TumSequence, pose_input, resize_depth, resize_rgb
 from .geometry import pose_vec_to_matrix
 from .train import load_model
 
-DEPTH_FACTOR = 5000.0
-
 
 def _tum_line(t: float, m: np.ndarray) -> str:
     q = Rotation.from_matrix(m[:3, :3]).as_quat()
@@ -71,13 +69,13 @@ def predict(model, seq: TumSequence, out: Path, sensor: str | None, sensor_folde
         prev = rgb01
         t = seq.timestamps[i]
         name = f"{t:.6f}.png"
-        Image.fromarray(np.clip(np.round(d_sensor * DEPTH_FACTOR), 1, 65535).astype(np.uint16)).save(out / "depth" / name)
+        Image.fromarray(np.clip(np.round(d_sensor * seq.depth_factor), 1, 65535).astype(np.uint16)).save(out / "depth" / name)
         depth_list.append(f"{t:.6f} depth/{name}")
         traj.append(_tum_line(t, world))
     (out / "depth.txt").write_text("\n".join(depth_list) + "\n")
     (out / "trajectory.txt").write_text("\n".join(traj) + "\n")
     sparse_input = {"kind": "folder", "sensor": sensor_folder} if sensor_folder else {"kind": "corrupt", "model": sensor or "paper", "seed": seed}
-    (out / "run.json").write_text(json.dumps({"sparse_input": sparse_input, "frames": n, "producer": "dfinenet_train.evaluate"}, indent=2) + "\n")
+    (out / "run.json").write_text(json.dumps({"sparse_input": sparse_input, "frames": n, "depth_factor": seq.depth_factor, "producer": "dfinenet_train.evaluate"}, indent=2) + "\n")
 
 
 def dfinenet_binary(explicit: str | None) -> str:

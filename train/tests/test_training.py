@@ -27,3 +27,27 @@ def test_resume_continues_from_the_checkpoint(sim_sequence, tmp_path):
     rows = list(csv.DictReader((tmp_path / "losses.csv").open()))
     assert [int(r["step"]) for r in rows] == list(range(1, 16))
     assert len(summary["last_losses"]) == 5
+
+
+def test_paper_configuration_takes_a_training_step():
+    """The paper's networks (Ma et al. ResNet-34 depth net, PoseExpNet) wired to the same losses."""
+    import torch
+
+    from dfinenet_train.model import DFineNet
+    from dfinenet_train.train import make_optimizer
+
+    torch.manual_seed(0)
+    model = DFineNet("paper", depth_size=(96, 128), pose_size=(96, 128))
+    assert sum(p.numel() for p in model.depth_net.parameters()) > 20e6  # ResNet-34 scale, not a toy
+    b, h, w = 2, 96, 128
+    k = torch.tensor([[100.0, 0, 63.5], [0, 100.0, 47.5], [0, 0, 1]]).expand(b, 3, 3)
+    gt = torch.rand(b, 1, h, w) * 3 + 1
+    batch = {"rgb_prev": torch.rand(b, 3, h, w), "rgb_cur": torch.rand(b, 3, h, w), "gt_prev": gt, "gt_cur": gt,
+             "sparse_prev": gt * (torch.rand(b, 1, h, w) < 0.07), "sparse_cur": gt * (torch.rand(b, 1, h, w) < 0.07), "k": k}
+    opt = make_optimizer(model)
+    loss, terms, depth, pose = model(batch)
+    loss.backward()
+    opt.step()
+    assert depth.shape == (b, 1, h, w) and pose.shape == (b, 6)
+    assert all(torch.isfinite(torch.tensor(v)) for v in terms.values())
+    assert all(p.grad is not None for p in model.pose_net.parameters())  # masks and pose both trained
