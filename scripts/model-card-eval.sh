@@ -14,6 +14,7 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
 bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/release/dfinenet}"
 [ -x "$bin" ] || { echo "no $bin: cargo build --release --workspace --bins --locked" >&2; exit 1; }
 out="${1:-/var/tmp/dfinenet-model-card}"
+export RUST_LOG="${RUST_LOG:-warn}"
 model="${DFINENET_MODEL:-models/dfinenet-rt}"   # the files the binary embeds; read from disk so a rebuild is not needed
 mkdir -p "$out"
 

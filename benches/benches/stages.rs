@@ -42,10 +42,7 @@ fn preprocessing(c: &mut Criterion) {
 }
 
 fn graphs(c: &mut Criterion) {
-    let config = EngineConfig::new(
-        ModelSource::path(shipped("depth.onnx")),
-        ModelSource::path(shipped("pose.onnx")),
-    );
+    let config = EngineConfig::new(ModelSource::path(shipped("depth.onnx")), ModelSource::path(shipped("pose.onnx")));
     let mut engine = Engine::new(config).unwrap_or_else(|e| panic!("shipped model: {e}"));
     let (w, h) = engine.depth_size();
     let mut out = vec![0.0f32; (w * h) as usize];

@@ -54,7 +54,7 @@ lines = [
     f"({report['graphs']['gflop_per_frame']['depth']:.2f} GFLOP depth + {report['graphs']['gflop_per_frame']['pose']:.2f} GFLOP pose per frame). "
     f"Frames: 640×480 simulated room (seed 77, paper sensor), {rf['warmup_frames']} warm-up, then {rf['frames']} measured per line; one run per line.",
     "",
-    "## Latency against the budget (p99 ≤ {:.0} ms)".format(rf["budget_p99_ms"]),
+    "## Latency against the budget (p99 ≤ {:.0f} ms)".format(rf["budget_p99_ms"]),
     "",
     "| run | p50 (ms) | p90 | p99 | p99.9 | max | jitter σ | CPU ms/frame | peak RSS (MiB) | verdict |",
     "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
