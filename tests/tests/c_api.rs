@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use dfinenet::{dfn_frame_result, DFN_FLAG_NO_PREVIOUS_FRAME};
-use dfinenet_runtime::pose::{quaternion_xyzw, to_row_major};
+use dfinenet_runtime::pose::{isometry_from_vec6, quaternion_xyzw, to_row_major};
 use dfinenet_runtime::DepthOut;
 use dfinenet_tests::{fixture_engine, fixtures_dir, model, Reference};
 
@@ -123,19 +123,42 @@ fn read_output(path: &Path, n: usize) -> Vec<(Vec<f32>, dfn_frame_result)> {
         .collect()
 }
 
-/// The C program's output equals the Rust API's, bit for bit.
+/// Largest difference allowed between the C program's numbers and the Rust API's. Both run
+/// the same engine code, but in two separately linked binaries: on the AVX2 machine of session
+/// 1 they agreed bit for bit; on an AVX-512 machine (2026-12-15) 563 of 3072 depth pixels
+/// differed by 1–2 ulp (≤ 9.6e-7 m), the same inputs in one binary staying bit-identical
+/// (`engine_reference.rs`). tract's kernels, not the ABI, are the source; the ABI's own
+/// conversions (pose, matrices, counts, flags) are checked exactly against the C values.
+const CROSS_BINARY_TOLERANCE: f32 = 1e-5;
+
+fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max)
+}
+
+/// The C program's output equals the Rust API's (within [`CROSS_BINARY_TOLERANCE`] for what
+/// the graphs compute; exactly for what the ABI derives from it).
 fn check_against_rust(outputs: &[(Vec<f32>, dfn_frame_result)]) {
     let reference = Reference::load();
     let mut engine = fixture_engine();
     for (k, (c_depth, c_result)) in outputs.iter().enumerate() {
         let mut depth = vec![0.0f32; c_depth.len()];
         let r = engine.process(&reference.frame(k), &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
-        assert_eq!(&depth, c_depth, "frame {k}: depth through the C API differs");
+        let worst = max_abs_diff(&depth, c_depth);
+        assert!(worst <= CROSS_BINARY_TOLERANCE, "frame {k}: depth through the C API differs by up to {worst} m");
         assert_eq!(c_result.seq, r.seq);
-        assert_eq!(c_result.pose_vec6, r.pose_vec6);
-        assert_eq!(c_result.prev_from_current.matrix_row_major, to_row_major(&r.prev_from_current));
-        assert_eq!(c_result.world_from_current.matrix_row_major, to_row_major(&r.world_from_current));
-        assert_eq!(c_result.world_from_current.quaternion_xyzw, quaternion_xyzw(&r.world_from_current));
+        let pose_diff = max_abs_diff(&c_result.pose_vec6, &r.pose_vec6);
+        assert!(pose_diff <= CROSS_BINARY_TOLERANCE, "frame {k}: pose differs by {pose_diff}");
+        // the ABI's own derivations from the C side's pose vector are exact
+        let c_prev = isometry_from_vec6(&c_result.pose_vec6);
+        assert_eq!(c_result.prev_from_current.matrix_row_major, to_row_major(&c_prev));
+        if k == 0 {
+            assert_eq!(c_result.world_from_current.matrix_row_major, to_row_major(&r.world_from_current));
+        } else {
+            let c_world = isometry_from_vec6(&outputs[0].1.pose_vec6) * c_prev;
+            let world = [c_result.world_from_current.matrix_row_major, to_row_major(&c_world)];
+            assert!(world[0].iter().zip(&world[1]).all(|(a, b)| (a - b).abs() < 1e-12), "world pose: {world:?}");
+            assert_eq!(c_result.world_from_current.quaternion_xyzw, quaternion_xyzw(&c_world));
+        }
         assert_eq!(c_result.flags & DFN_FLAG_NO_PREVIOUS_FRAME != 0, k == 0);
         assert_eq!(
             (c_result.valid_depth_px, c_result.model_valid_depth_px),
