@@ -11,6 +11,7 @@ use dfinenet_eval::trajectory::{self, parse_tum};
 use dfinenet_sim::{generate, Camera, MotionKind, SceneKind, SensorModel, SequenceConfig};
 
 use crate::evaluate::{self, EvalArgs};
+use crate::input::SequenceFlags;
 use crate::pictures::{self, PanelInput};
 use crate::run::{self, open_sequence, RunArgs};
 
@@ -53,11 +54,7 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
         input: seq_dir.clone(),
         out: run_dir.clone(),
         model: args.model.clone(),
-        sensor: Some("paper".into()),
-        corrupt: None,
-        seed: 0,
-        intrinsics: None,
-        frames: None,
+        seq: SequenceFlags { sensor: Some("paper".into()), ..SequenceFlags::default() },
         quiet: false,
     })?;
     let report = evaluate::evaluate(&EvalArgs {
@@ -65,11 +62,7 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
         pred: Some(run_dir.clone()),
         trajectory: None,
         baselines: true,
-        sensor: None,
-        corrupt: None,
-        seed: 0,
-        intrinsics: None,
-        frames: None,
+        seq: SequenceFlags::default(),
         json: None,
     })?;
     std::fs::write(args.out.join("report.json"), serde_json::to_string_pretty(&report)? + "\n")?;

@@ -12,7 +12,7 @@ use dfinenet_runtime::nalgebra::Isometry3;
 use dfinenet_sim::tum::read_png;
 use serde::{Deserialize, Serialize};
 
-use crate::input::SparseInput;
+use crate::input::{SequenceFlags, SparseInput};
 use crate::report::{self, DepthMetrics, Metrics};
 use crate::run::{open_sequence, DEPTH_FACTOR};
 
@@ -30,21 +30,9 @@ pub struct EvalArgs {
     /// Also score the classical baselines on the same sparse input.
     #[arg(long)]
     pub baselines: bool,
-    /// Baselines' input: the sequence's sparse_<SENSOR>/ folder (default: what the run used).
-    #[arg(long)]
-    pub sensor: Option<String>,
-    /// Baselines' input: corrupt the ground truth with this model (default: what the run used).
-    #[arg(long)]
-    pub corrupt: Option<String>,
-    /// Seed of --corrupt.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Intrinsics for folders without calibration.txt.
-    #[arg(long)]
-    pub intrinsics: Option<String>,
-    /// Score at most this many frames.
-    #[arg(long)]
-    pub frames: Option<usize>,
+    /// The baselines' sparse input (default: what the run used), reading, frame limit.
+    #[command(flatten)]
+    pub seq: SequenceFlags,
     /// Write the report as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -128,15 +116,16 @@ fn read_depth_png(path: &Path, w: u32, h: u32, factor: f64) -> Result<Vec<f32>, 
 }
 
 pub fn evaluate(args: &EvalArgs) -> Result<EvalReport, String> {
-    let seq = open_sequence(&args.gt, args.intrinsics.as_deref())?;
-    let n = args.frames.unwrap_or(seq.frames.len()).min(seq.frames.len());
+    let flags = &args.seq;
+    let seq = open_sequence(&args.gt, flags.intrinsics.as_deref())?;
+    let n = flags.frames.unwrap_or(seq.frames.len()).min(seq.frames.len());
     let cam = seq.calibration.camera;
     let run_json = args.pred.as_deref().map(read_run_json).transpose()?.flatten();
     let factor = run_json.as_ref().map_or(DEPTH_FACTOR, |r| r.depth_factor);
-    let input = match (&args.sensor, &args.corrupt, run_json) {
+    let input = match (&flags.sensor, &flags.corrupt, run_json) {
         (None, None, Some(run)) => Some(run.sparse_input),
         (None, None, _) if !args.baselines => None,
-        (s, c, _) => Some(SparseInput::from_flags(s.as_deref(), c.as_deref(), args.seed)?),
+        (s, c, _) => Some(SparseInput::from_flags(s.as_deref(), c.as_deref(), flags.seed)?),
     };
     if let Some(i) = &input {
         i.check(&seq)?;

@@ -7,6 +7,27 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+/// The flags that choose a sequence's reading and its sparse input, shared by `run` and `eval`.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct SequenceFlags {
+    /// Sparse input: the sequence's sparse_<SENSOR>/ folder (eval: default what the run used).
+    #[arg(long)]
+    pub sensor: Option<String>,
+    /// Sparse input: the depth maps corrupted on the fly by this sensor model (paper, clean,
+    /// lidar16, lidar32, lidar64, stereo, tof); run's default without --sensor: paper.
+    #[arg(long)]
+    pub corrupt: Option<String>,
+    /// Seed of --corrupt.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Intrinsics for folders without calibration.txt: fr1, fr2, fr3 or W,H,fx,fy,cx,cy.
+    #[arg(long)]
+    pub intrinsics: Option<String>,
+    /// At most this many frames.
+    #[arg(long)]
+    pub frames: Option<usize>,
+}
+
 /// A sparse-input choice, recorded in run.json so `dfinenet eval` feeds the baselines the
 /// very same samples.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

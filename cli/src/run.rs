@@ -14,7 +14,7 @@ use dfinenet_sim::tum::{write_gray16, TumSequence};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use crate::input::{intrinsics, SparseInput};
+use crate::input::{intrinsics, SequenceFlags, SparseInput};
 use crate::report::{self, Latency};
 use crate::shipped;
 
@@ -35,22 +35,8 @@ pub struct RunArgs {
     /// Model folder with depth.onnx and pose.onnx (default: the shipped model, embedded).
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// Use the sequence's sparse_<SENSOR>/ folder as the sparse input.
-    #[arg(long)]
-    pub sensor: Option<String>,
-    /// Corrupt the depth maps on the fly with this sensor model (paper, clean, lidar16,
-    /// lidar32, lidar64, stereo, tof). Default when --sensor is not given: paper.
-    #[arg(long)]
-    pub corrupt: Option<String>,
-    /// Seed of the on-the-fly corruption.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Intrinsics for folders without calibration.txt: fr1, fr2, fr3 or W,H,fx,fy,cx,cy.
-    #[arg(long)]
-    pub intrinsics: Option<String>,
-    /// Process at most this many frames.
-    #[arg(long)]
-    pub frames: Option<usize>,
+    #[command(flatten)]
+    pub seq: SequenceFlags,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -85,13 +71,14 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
 
 /// Runs and writes everything; returns the summary (also in run.json).
 pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
-    let seq = open_sequence(&args.input, args.intrinsics.as_deref())?;
-    let input = SparseInput::from_flags(args.sensor.as_deref(), args.corrupt.as_deref(), args.seed)?;
+    let flags = &args.seq;
+    let seq = open_sequence(&args.input, flags.intrinsics.as_deref())?;
+    let input = SparseInput::from_flags(flags.sensor.as_deref(), flags.corrupt.as_deref(), flags.seed)?;
     input.check(&seq)?;
     let (mut engine, model_name) = shipped::engine(args.model.as_deref())?;
     let cam = seq.calibration.camera;
     let (w, h) = (cam.width, cam.height);
-    let n = args.frames.unwrap_or(seq.frames.len()).min(seq.frames.len());
+    let n = flags.frames.unwrap_or(seq.frames.len()).min(seq.frames.len());
     let depth_dir = args.out.join("depth");
     std::fs::create_dir_all(&depth_dir).map_err(|e| format!("{}: {e}", depth_dir.display()))?;
 

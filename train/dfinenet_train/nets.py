@@ -46,6 +46,23 @@ class DepthHead(nn.Module):
         return F.elu(self.norm(self.conv(x))) + (1.0 + DEPTH_FLOOR_M)
 
 
+def pose_head(cin: int) -> nn.Conv2d:
+    """1×1 conv to [tx,ty,tz,rx,ry,rz], initialised near zero motion (SfMLearner)."""
+    head = nn.Conv2d(cin, 6, 1)
+    nn.init.normal_(head.weight, 0.0, 1e-3)
+    nn.init.zeros_(head.bias)
+    return head
+
+
+def encode_pose(encoder: nn.ModuleList, head: nn.Conv2d, frames: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """Runs a pose encoder; returns the scaled pose 6-vector and every encoder feature map."""
+    feats, x = [], frames
+    for layer in encoder:
+        x = layer(x)
+        feats.append(x)
+    return head(x).mean((2, 3)) * POSE_SCALE, feats
+
+
 def up_to(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     """Nearest upsampling to `like`'s size (×2 when the sizes are even; any size works)."""
     return F.interpolate(x, size=like.shape[-2:], mode="nearest")
@@ -109,20 +126,14 @@ class RealtimePoseNet(nn.Module):
             layers.append(conv_bn_relu(cin, cout, 3, 2))
             cin = cout
         self.encoder = nn.ModuleList(layers)
-        self.pose = nn.Conv2d(c[-1], 6, 1)
-        nn.init.normal_(self.pose.weight, 0.0, 1e-3)
-        nn.init.zeros_(self.pose.bias)
+        self.pose = pose_head(c[-1])
         # masks at 1/2, 1/4, 1/8, 1/16 of the pose input = 1/4 … 1/32 of the depth resolution;
         # the photometric loss upsamples each to its scale
         self.mask = MaskDecoder(c[:4]) if with_mask else None
         self.export_pose_only = False
 
     def forward(self, frames: torch.Tensor):
-        feats, x = [], frames
-        for layer in self.encoder:
-            x = layer(x)
-            feats.append(x)
-        pose = self.pose(x).mean((2, 3)) * POSE_SCALE
+        pose, feats = encode_pose(self.encoder, self.pose, frames)
         if self.export_pose_only or self.mask is None:
             return pose
         return pose, self.mask(feats[:4])
@@ -209,9 +220,7 @@ class PoseExpNet(nn.Module):
             layers.append(nn.Sequential(nn.Conv2d(cin, cout, k, 2, k // 2), nn.ReLU(inplace=True)))
             cin = cout
         self.encoder = nn.ModuleList(layers)
-        self.pose = nn.Conv2d(256, 6, 1)
-        nn.init.normal_(self.pose.weight, 0.0, 1e-3)
-        nn.init.zeros_(self.pose.bias)
+        self.pose = pose_head(256)
         self.with_mask = with_mask
         if with_mask:
             up = [256, 128, 64, 32, 16]
@@ -224,11 +233,7 @@ class PoseExpNet(nn.Module):
         self.export_pose_only = False
 
     def forward(self, frames: torch.Tensor):
-        feats, x = [], frames
-        for layer in self.encoder:
-            x = layer(x)
-            feats.append(x)
-        pose = self.pose(x).mean((2, 3)) * POSE_SCALE
+        pose, feats = encode_pose(self.encoder, self.pose, frames)
         if self.export_pose_only or not self.with_mask:
             return pose
         y, outs = feats[4], []
