@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import threading
 import time
 from pathlib import Path
@@ -24,12 +25,12 @@ from pathlib import Path
 import numpy as np
 import onnx
 import onnxruntime as ort
+import torch
 from PIL import Image
 
-
-def area(x: np.ndarray, f: int) -> np.ndarray:
-    c, h, w = x.shape
-    return x.reshape(c, h // f, f, w // f, f).mean((2, 4))
+# the runtime's resizing rules, as the training package implements them
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "train"))
+from dfinenet_train.data import normalise_rgb, pose_input, resize_depth, resize_rgb  # noqa: E402
 
 
 def load_inputs(frames_dir: Path, depth_path: str, pose_path: str, n: int):
@@ -37,21 +38,14 @@ def load_inputs(frames_dir: Path, depth_path: str, pose_path: str, n: int):
     H, W = int(meta["dfinenet.depth_height"]), int(meta["dfinenet.depth_width"])
     h, w = int(meta["dfinenet.pose_height"]), int(meta["dfinenet.pose_width"])
     scale = float(meta["dfinenet.input_scale"])
-    rgb_files = sorted((frames_dir / "rgb").glob("*.png"))[:n]
     out, prev = [], None
-    for f in rgb_files:
-        rgb = np.asarray(Image.open(f), np.float32).transpose(2, 0, 1) / 255.0
-        sparse = np.asarray(Image.open(frames_dir / "sparse_paper" / f.name), np.float32)[None] / 5000.0
-        fy = rgb.shape[1] // H
-        rgb_m = (area(rgb, fy) - 0.5) / 0.5
-        # nearest valid surface (block minimum of valid samples), as the runtime
-        blocks = sparse[0].reshape(H, fy, W, fy).transpose(0, 2, 1, 3).reshape(H, W, -1)
-        blocks = np.where(blocks > 0, blocks, np.inf).min(-1)
-        sp = np.where(np.isfinite(blocks), blocks, 0.0)[None, None].astype(np.float32) * scale
-        cur_p = area(rgb_m, H // h)
-        frames = np.concatenate([cur_p, prev if prev is not None else cur_p])[None].astype(np.float32)
-        prev = cur_p
-        out.append(({"rgb": rgb_m[None].astype(np.float32), "sparse": sp}, {"frames": frames}))
+    for f in sorted((frames_dir / "rgb").glob("*.png"))[:n]:
+        rgb01 = torch.from_numpy(resize_rgb(np.array(Image.open(f)), H, W))[None]
+        sparse = np.asarray(Image.open(frames_dir / "sparse_paper" / f.name), np.float32) / 5000.0
+        sp = resize_depth(sparse, H, W)[None, None] * np.float32(scale)
+        frames = pose_input(rgb01, prev if prev is not None else rgb01, h, w)
+        prev = rgb01
+        out.append(({"rgb": normalise_rgb(rgb01).numpy(), "sparse": sp.astype(np.float32)}, {"frames": frames.numpy()}))
     return out
 
 

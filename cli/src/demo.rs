@@ -78,8 +78,7 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
         let gt = seq.depth(k)?;
         let sparse = seq.sensor_depth(k, "paper")?;
         let ours_png = run_dir.join("depth").join(format!("{}.png", run::timestamp_name(f.timestamp_s)));
-        let img = dfinenet_sim::tum::read_png(&ours_png)?;
-        let ours: Vec<f32> = img.samples.iter().map(|&v| (f64::from(v) / summary.depth_factor) as f32).collect();
+        let ours = dfinenet_sim::tum::read_depth(&ours_png, (cam.width, cam.height), summary.depth_factor)?;
         let rmse = dfinenet_eval::depth::image_errors(&ours, &gt).map(|e| e.rmse_mm);
         let path = args.out.join(format!("frame_{k:03}.png"));
         pictures::panel(

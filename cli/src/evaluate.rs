@@ -9,7 +9,7 @@ use clap::Args;
 use dfinenet_eval::baselines::{ip_basic, knn_median, nearest_fill, Sparse};
 use dfinenet_eval::trajectory::{parse_tum, Stamped};
 use dfinenet_runtime::nalgebra::Isometry3;
-use dfinenet_sim::tum::read_png;
+use dfinenet_sim::tum::read_depth;
 use serde::{Deserialize, Serialize};
 
 use crate::input::{SequenceFlags, SparseInput};
@@ -100,21 +100,6 @@ fn predicted_depth_files(pred: &Path) -> Result<HashMap<String, PathBuf>, String
     Ok(out)
 }
 
-fn read_depth_png(path: &Path, w: u32, h: u32, factor: f64) -> Result<Vec<f32>, String> {
-    let img = read_png(path).map_err(|e| e.to_string())?;
-    if (img.width, img.height) != (w, h) || img.channels != 1 || img.bit_depth != 16 {
-        return Err(format!(
-            "{}: expected a {w}×{h} 16-bit depth PNG, got {}×{} with {} channel(s) at {} bits",
-            path.display(),
-            img.width,
-            img.height,
-            img.channels,
-            img.bit_depth
-        ));
-    }
-    Ok(img.samples.iter().map(|&v| (f64::from(v) / factor) as f32).collect())
-}
-
 pub fn evaluate(args: &EvalArgs) -> Result<EvalReport, String> {
     let flags = &args.seq;
     let seq = open_sequence(&args.gt, flags.intrinsics.as_deref())?;
@@ -147,7 +132,7 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport, String> {
                     f.depth.display()
                 )
             })?;
-            ours.add_depth(&read_depth_png(path, cam.width, cam.height, factor)?, &gt);
+            ours.add_depth(&read_depth(path, (cam.width, cam.height), factor).map_err(|e| e.to_string())?, &gt);
         }
         if let (true, Some(i)) = (args.baselines, &input) {
             let rgb = seq.rgb(k).map_err(|e| e.to_string())?;
@@ -193,24 +178,5 @@ pub fn text(r: &EvalReport) -> String {
     if let Some(i) = &r.sparse_input {
         out += &format!("sparse input: {}\n", i.describe());
     }
-    let depth_rows: Vec<String> = r
-        .ours
-        .as_ref()
-        .and_then(|m| m.depth.as_ref())
-        .map(|d| report::depth_row("dfinenet", d))
-        .into_iter()
-        .chain(r.baselines.iter().map(|(n, d)| report::depth_row(n, d)))
-        .collect();
-    if !depth_rows.is_empty() {
-        out += &format!("\n{}\n{}\n", report::DEPTH_HEADER, depth_rows.join("\n"));
-    }
-    if let Some(m) = &r.ours {
-        if let Some(p) = &m.pose {
-            out += &format!("\n{}\n{}\n", report::POSE_HEADER, report::pose_row("dfinenet", p));
-            if let Some(i) = &m.identity_pose {
-                out += &format!("{}\n", report::pose_row("identity (baseline)", i));
-            }
-        }
-    }
-    out
+    out + &report::tables(r.ours.as_ref(), &r.baselines)
 }

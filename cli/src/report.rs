@@ -142,7 +142,7 @@ pub const POSE_HEADER: &str =
 
 /// What `dfinenet run` prints.
 pub fn run_text(s: &crate::run::RunSummary) -> String {
-    let mut out = format!(
+    let out = format!(
         "{} frames of {} ({}×{}) through {} ({}×{}), sparse input: {}\nlatency per frame (engine call, ms): p50 {:.1}  p90 {:.1}  p99 {:.1}  max {:.1}\n",
         s.frames,
         s.input,
@@ -157,15 +157,26 @@ pub fn run_text(s: &crate::run::RunSummary) -> String {
         s.latency_ms.p99,
         s.latency_ms.max
     );
-    if let Some(m) = &s.metrics {
-        if let Some(d) = &m.depth {
-            out += &format!("{DEPTH_HEADER}\n{}\n", depth_row("dfinenet", d));
-        }
-        if let Some(p) = &m.pose {
-            out += &format!("{POSE_HEADER}\n{}\n", pose_row("dfinenet", p));
-            if let Some(i) = &m.identity_pose {
-                out += &format!("{}\n", pose_row("identity (baseline)", i));
-            }
+    out + &tables(s.metrics.as_ref(), &[])
+}
+
+/// Our depth row and the baselines' in one table, then our pose against the identity
+/// baseline: what `run`, `eval` and the demo print.
+pub fn tables(ours: Option<&Metrics>, baselines: &[(String, DepthMetrics)]) -> String {
+    let mut out = String::new();
+    let depth_rows: Vec<String> = ours
+        .and_then(|m| m.depth.as_ref())
+        .map(|d| depth_row("dfinenet", d))
+        .into_iter()
+        .chain(baselines.iter().map(|(n, d)| depth_row(n, d)))
+        .collect();
+    if !depth_rows.is_empty() {
+        out += &format!("\n{DEPTH_HEADER}\n{}\n", depth_rows.join("\n"));
+    }
+    if let Some(p) = ours.and_then(|m| m.pose.as_ref()) {
+        out += &format!("\n{POSE_HEADER}\n{}\n", pose_row("dfinenet", p));
+        if let Some(i) = ours.and_then(|m| m.identity_pose.as_ref()) {
+            out += &format!("{}\n", pose_row("identity (baseline)", i));
         }
     }
     out

@@ -1,6 +1,7 @@
 //! `dfinenet run`: the engine over a TUM-layout folder (real TUM or `dfinenet sim` output).
 //!
-//! Writes into `--out`: `depth/<timestamp>.png` (16-bit, 5000 per metre, sensor resolution)
+//! Writes into `--out`: `depth/<timestamp>.png` (16-bit, the sequence's depth factor — TUM's
+//! 5000 per metre indoors —, sensor resolution)
 //! listed in `depth.txt`, `trajectory.txt` (TUM format, T_world←cam), `timings.csv` (per
 //! frame and stage, ms), and `run.json` (what ran on what, latency percentiles, and the
 //! design §7 metrics when the folder has ground truth).
@@ -115,19 +116,19 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
         let r = engine
             .process(&frame, &mut DepthOut { model_res: &mut model_depth, sensor_res: Some(&mut sensor_depth) })
             .map_err(|e| format!("{}: {e}", f.rgb.display()))?;
-        let name = format!("{}.png", timestamp_name(f.timestamp_s));
+        let stamp = timestamp_name(f.timestamp_s);
+        let name = format!("{stamp}.png");
         let png = depth_dir.join(&name);
         write_gray16(&png, w, h, &dfinenet_sim::sequence::encode_depth(&sensor_depth, factor))
             .map_err(|e| e.to_string())?;
-        let _ = writeln!(depth_list, "{} depth/{name}", timestamp_name(f.timestamp_s));
+        let _ = writeln!(depth_list, "{stamp} depth/{name}");
         let _ = write_tum_line(&mut trajectory, f.timestamp_s, &r.world_from_current);
         trajectory.push('\n');
         let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
         let t = r.timings;
         let _ = writeln!(
             timings,
-            "{},{:.3},{:.3},{:.3},{:.3},{:.3},{}",
-            timestamp_name(f.timestamp_s),
+            "{stamp},{:.3},{:.3},{:.3},{:.3},{:.3},{}",
             ms(t.preprocess),
             ms(t.depth_graph),
             ms(t.pose_graph),

@@ -221,6 +221,11 @@ def resize_rgb(rgb: np.ndarray, h: int, w: int) -> np.ndarray:
     return x[0].numpy()
 
 
+def resize_rgb8(rgb: np.ndarray, h: int, w: int) -> np.ndarray:
+    """The same, rounded back to u8 3xhxw: how images are kept in memory and in references."""
+    return (resize_rgb(rgb, h, w) * 255.0 + 0.5).astype(np.uint8)
+
+
 def resize_depth(depth: np.ndarray, h: int, w: int) -> np.ndarray:
     """Nearest valid surface: the minimum valid depth of each block (the runtime's rule for
     integer ratios); missing stays missing, never blended into valid depth."""
@@ -256,7 +261,7 @@ class LoadedSequence:
 
 
 def load_sequence(seq: TumSequence, h: int, w: int, folder_sensors: tuple[str, ...] = ("stereo", "tof")) -> LoadedSequence:
-    rgb = np.stack([(resize_rgb(seq.read_rgb(i), h, w) * 255.0 + 0.5).astype(np.uint8) for i in range(len(seq))])
+    rgb = np.stack([resize_rgb8(seq.read_rgb(i), h, w) for i in range(len(seq))])
     gt_sensor = np.stack([seq.read_depth(i) for i in range(len(seq))])
     gt = np.stack([resize_depth(d, h, w) for d in gt_sensor])[:, None]
     from .geometry import scale_intrinsics

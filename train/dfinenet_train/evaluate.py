@@ -78,16 +78,15 @@ def predict(model, seq: TumSequence, out: Path, sensor: str | None, sensor_folde
     (out / "run.json").write_text(json.dumps({"sparse_input": sparse_input, "frames": n, "depth_factor": seq.depth_factor, "producer": "dfinenet_train.evaluate"}, indent=2) + "\n")
 
 
-def dfinenet_binary(explicit: str | None) -> str:
-    if explicit:
-        return explicit
+def find_dfinenet(profiles: tuple[str, ...] = ("release", "debug")) -> Path:
+    """The `dfinenet` binary in the shared cargo target directory, first profile found."""
     import os
 
     target = Path(os.environ.get("CARGO_TARGET_DIR", "/var/tmp/dfinenet-target"))
-    for profile in ("release", "debug"):
+    for profile in profiles:
         if (target / profile / "dfinenet").exists():
-            return str(target / profile / "dfinenet")
-    sys.exit(f"no dfinenet binary under {target} (cargo build --workspace), or give --dfinenet")
+            return target / profile / "dfinenet"
+    raise FileNotFoundError(f"no dfinenet binary under {target}; run `cargo build --workspace --all-targets` first")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -106,7 +105,11 @@ def main(argv: list[str] | None = None) -> None:
     seq = TumSequence.open(a.data)
     out = Path(a.out or Path(a.checkpoint).parent / f"eval_{seq.root.name}")
     predict(model, seq, out, a.sensor, a.sensor_folder, a.seed, a.frames)
-    cmd = [dfinenet_binary(a.dfinenet), "eval", "--gt", str(seq.root), "--pred", str(out), "--json", str(out / "eval.json")]
+    try:
+        binary = a.dfinenet or str(find_dfinenet())
+    except FileNotFoundError as e:
+        sys.exit(str(e))
+    cmd = [binary, "eval", "--gt", str(seq.root), "--pred", str(out), "--json", str(out / "eval.json")]
     if a.frames:
         cmd += ["--frames", str(a.frames)]
     if not a.no_baselines:

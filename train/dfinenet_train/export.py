@@ -24,7 +24,7 @@ import onnx
 import torch
 
 from . import CONTRACT_VERSION, sensors
-from .data import TumSequence, pose_input, resize_depth, resize_rgb
+from .data import TumSequence, pose_input, resize_depth, resize_rgb8
 from .model import DFineNet
 from .train import load_model
 
@@ -113,7 +113,7 @@ def reference_frames(model: DFineNet, seq: TumSequence, out: Path, first: int = 
     ref.mkdir(parents=True, exist_ok=True)
     frames, rgbs, timestamps = [], [], []
     for j, i in enumerate((first, first + 1)):
-        rgb8 = (resize_rgb(seq.read_rgb(i), h, w) * 255.0 + 0.5).astype(np.uint8).transpose(1, 2, 0).copy()
+        rgb8 = resize_rgb8(seq.read_rgb(i), h, w).transpose(1, 2, 0).copy()
         gt = resize_depth(seq.read_depth(i), h, w)
         sparse_u16 = np.round(sensors.paper(gt, rng) * DEPTH_FACTOR_U16).clip(0, 65535).astype(np.uint16)
         rgb01 = torch.from_numpy(rgb8).permute(2, 0, 1).float()[None] / 255.0

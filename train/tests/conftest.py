@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,13 +14,11 @@ sys.path.insert(0, str(TRAIN))
 
 
 def dfinenet_binary() -> Path:
-    """The CLI built by `cargo build --workspace` (CI builds it before running pytest)."""
-    target = Path(os.environ.get("CARGO_TARGET_DIR", "/var/tmp/dfinenet-target"))
-    for profile in ("debug", "release"):
-        p = target / profile / "dfinenet"
-        if p.exists():
-            return p
-    raise FileNotFoundError(f"no dfinenet binary under {target}; run `cargo build --workspace --all-targets` first")
+    """The CLI built by `cargo build --workspace` (CI builds it before pytest); the dev
+    profile first, since that is the one the test command has just rebuilt."""
+    from dfinenet_train.evaluate import find_dfinenet
+
+    return find_dfinenet(("debug", "release"))
 
 
 def simulate(out: Path, frames: int, seed: int, scene: str = "room", extra: list[str] | None = None) -> Path:

@@ -16,7 +16,7 @@ mod reader;
 use std::path::PathBuf;
 
 pub use png_io::{read as read_png, write_gray16, write_gray8, write_rgb8, Image};
-pub use reader::{Calibration, TumFrame, TumSequence};
+pub use reader::{read_depth, Calibration, TumFrame, TumSequence};
 
 /// What can go wrong reading or writing a TUM folder; each names the file (and line).
 #[derive(Debug, thiserror::Error)]

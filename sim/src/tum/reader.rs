@@ -320,26 +320,37 @@ impl TumSequence {
     }
 
     fn depth_png(&self, path: &Path) -> Result<Vec<f32>, TumError> {
-        let img = png_io::read(path)?;
-        self.check_size(path, &img)?;
-        if img.channels != 1 || img.bit_depth != 16 {
-            return Err(TumError::Image {
-                path: path.to_path_buf(),
-                message: format!("expected 16-bit depth, got {} channel(s) at {} bits", img.channels, img.bit_depth),
-            });
-        }
-        let f = self.calibration.depth_factor;
-        Ok(img.samples.iter().map(|&v| (f64::from(v) / f) as f32).collect())
+        let c = &self.calibration.camera;
+        read_depth(path, (c.width, c.height), self.calibration.depth_factor)
     }
 
     fn check_size(&self, path: &Path, img: &png_io::Image) -> Result<(), TumError> {
         let c = &self.calibration.camera;
-        if (img.width, img.height) != (c.width, c.height) {
-            return Err(TumError::Image {
-                path: path.to_path_buf(),
-                message: format!("is {}×{}, the sequence is {}×{}", img.width, img.height, c.width, c.height),
-            });
-        }
-        Ok(())
+        check_size(path, img, (c.width, c.height))
     }
+}
+
+/// A 16-bit depth PNG of `size` (width, height) in metres, `factor` units per metre
+/// (0 = missing): the sequence's depth maps and sensor folders, and predictions written in
+/// the same encoding (`dfinenet run`).
+pub fn read_depth(path: &Path, size: (u32, u32), factor: f64) -> Result<Vec<f32>, TumError> {
+    let img = png_io::read(path)?;
+    check_size(path, &img, size)?;
+    if img.channels != 1 || img.bit_depth != 16 {
+        return Err(TumError::Image {
+            path: path.to_path_buf(),
+            message: format!("expected 16-bit depth, got {} channel(s) at {} bits", img.channels, img.bit_depth),
+        });
+    }
+    Ok(img.samples.iter().map(|&v| (f64::from(v) / factor) as f32).collect())
+}
+
+fn check_size(path: &Path, img: &png_io::Image, (width, height): (u32, u32)) -> Result<(), TumError> {
+    if (img.width, img.height) != (width, height) {
+        return Err(TumError::Image {
+            path: path.to_path_buf(),
+            message: format!("is {}×{}, the sequence is {}×{}", img.width, img.height, width, height),
+        });
+    }
+    Ok(())
 }
