@@ -43,7 +43,7 @@
 /**
  * Version of the C ABI (structs and function signatures). Bumped on any incompatible change.
  */
-#define DFN_ABI_VERSION 1
+#define DFN_ABI_VERSION 2
 
 /**
  * Bytes `dfn_engine_last_error` may need, terminating NUL included.
@@ -131,6 +131,12 @@ typedef struct dfn_config {
    * A gap between frames above this drops the previous frame; 0 = never. Default 1 000 000 µs.
    */
   uint64_t max_frame_gap_us;
+  /**
+   * Fixed memory for the frame path, bytes (default `DFN_DEFAULT_MEMORY_BUDGET`): reserved
+   * and pre-faulted by the first engine; the library serves every allocation from it from
+   * then on (0: the system allocator serves tract's per-frame tensors).
+   */
+  uint64_t memory_budget_bytes;
   /**
    * 1: pin the two worker threads to the first two cores (default); 0: leave them to the OS.
    */
@@ -332,6 +338,38 @@ typedef struct dfn_frame_result {
 } dfn_frame_result;
 
 /**
+ * The fixed-memory pool's footprint (one pool per process, shared by every engine).
+ */
+typedef struct dfn_memory_stats {
+  /**
+   * Size of the arena reserved at init, bytes (0: no fixed memory).
+   */
+  uint64_t reserved_bytes;
+  /**
+   * Bytes of the arena carved into blocks so far (the high-water mark; constant after
+   * warm-up).
+   */
+  uint64_t high_water_bytes;
+  /**
+   * Bytes in blocks handed out now.
+   */
+  uint64_t in_use_bytes;
+  /**
+   * Most bytes handed out at once.
+   */
+  uint64_t peak_in_use_bytes;
+  /**
+   * Allocations served from the arena since it was reserved.
+   */
+  uint64_t pool_allocations;
+  /**
+   * Allocations the arena could not hold (each failed its frame with
+   * `DFN_STATUS_OUT_OF_FIXED_MEMORY`).
+   */
+  uint64_t overflow_allocations;
+} dfn_memory_stats;
+
+/**
  * Success.
  */
 #define DFN_STATUS_OK 0
@@ -427,6 +465,18 @@ typedef struct dfn_frame_result {
 #define DFN_STATUS_THREAD -31
 
 /**
+ * Fixed memory could not be set up: the arena could not be reserved, or an earlier engine
+ * reserved a smaller one.
+ */
+#define DFN_STATUS_FIXED_MEMORY -32
+
+/**
+ * The fixed-memory arena could not hold a frame (or the warm-up): the frame was dropped,
+ * the engine keeps working; raise `memory_budget_bytes`.
+ */
+#define DFN_STATUS_OUT_OF_FIXED_MEMORY -33
+
+/**
  * A Rust panic was caught; the handle is poisoned.
  */
 #define DFN_STATUS_PANIC -90
@@ -456,7 +506,7 @@ uint32_t dfn_abi_version(void);
 
 /**
  * Fills `config` with defaults: ABI fields set, no model sources, workers pinned, 1 s gap
- * limit, valid depth required.
+ * limit, valid depth required, `DFN_DEFAULT_MEMORY_BUDGET` of fixed memory.
  *
  * # Safety
  * `config` is NULL or points to writable memory for one `dfn_config`.
@@ -482,10 +532,13 @@ dfn_status dfn_config_init(struct dfn_config *config);
  * # Errors
  * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_ABI_MISMATCH`, `DFN_STATUS_INVALID_ARGUMENT`,
  * `DFN_STATUS_MODEL_IO`, `DFN_STATUS_MODEL_INVALID`, `DFN_STATUS_MODEL_CONTRACT`,
- * `DFN_STATUS_THREAD`, `DFN_STATUS_PANIC`. On failure the reason is copied into `error_buf`
+ * `DFN_STATUS_THREAD`, `DFN_STATUS_FIXED_MEMORY` (the arena could not be reserved, or an
+ * earlier engine reserved a smaller one), `DFN_STATUS_OUT_OF_FIXED_MEMORY` (the warm-up
+ * frames did not fit the budget), `DFN_STATUS_PANIC`. On failure the reason is copied into `error_buf`
  * (NUL-terminated, truncated to fit) and `*out_engine` is left untouched.
  *
- * Real time: NOT real-time: reads files, allocates, starts two threads. Thread-safe.
+ * Real time: NOT real-time: reads files, allocates, starts two threads, reserves the fixed
+ * arena and runs warm-up frames. Thread-safe.
  */
 dfn_status dfn_engine_new(const struct dfn_config *config,
                           struct dfn_engine **out_engine,
@@ -531,11 +584,11 @@ dfn_status dfn_engine_model_size(struct dfn_engine *engine, uint32_t *width, uin
  * `DFN_STATUS_FRAME_STRIDE`, `DFN_STATUS_FRAME_BUFFER`, `DFN_STATUS_DEPTH_SCALE`,
  * `DFN_STATUS_DEPTH_SIZE_MISMATCH`, `DFN_STATUS_INTRINSICS`, `DFN_STATUS_TIMESTAMP`,
  * `DFN_STATUS_NO_VALID_DEPTH`, `DFN_STATUS_OUTPUT_SIZE`, `DFN_STATUS_INFERENCE`,
- * `DFN_STATUS_PANIC`, `DFN_STATUS_POISONED`.
+ * `DFN_STATUS_OUT_OF_FIXED_MEMORY`, `DFN_STATUS_PANIC`, `DFN_STATUS_POISONED`.
  *
- * Real time: no allocation in DFineNet's code, no thread creation; blocks until both worker
- * threads finish (bounded by the graphs' run time). tract's own per-op allocations remain
- * until the fixed-memory work lands (README). One thread at a time per handle.
+ * Real time: with fixed memory (the default) no call into the system allocator, tract's
+ * per-op tensors included; no thread creation; blocks until both worker threads finish
+ * (bounded by the graphs' run time). One thread at a time per handle.
  */
 dfn_status dfn_engine_process(struct dfn_engine *engine,
                               const struct dfn_frame *frame,
@@ -588,6 +641,20 @@ dfn_status dfn_engine_last_error(const struct dfn_engine *engine,
                                  char *buf,
                                  size_t buf_len,
                                  size_t *out_len);
+
+/**
+ * Copies the fixed-memory pool's footprint into `*out`: bytes reserved, high-water mark,
+ * in use, allocations served and overflowed. Callable any time, with or without an engine.
+ *
+ * # Safety
+ * `out` is NULL or writable for one `dfn_memory_stats`.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT` when `out` is NULL.
+ *
+ * Real time: no allocation, bounded (takes the pool's spin lock briefly). Thread-safe.
+ */
+dfn_status dfn_memory_stats_get(struct dfn_memory_stats *out);
 
 /**
  * A static, NUL-terminated description of `status` ("unknown status" for unknown codes).

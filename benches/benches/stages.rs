@@ -10,6 +10,10 @@ use dfinenet_runtime::preprocess::{resample_plane, rgb_to_normalised_chw, sparse
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource};
 use dfinenet_tests::SyntheticFrame;
 
+// Engines reserve fixed memory by default (design §8).
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
 fn shipped(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("models").join("dfinenet-rt").join(name)
 }

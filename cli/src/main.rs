@@ -11,6 +11,10 @@ mod sim;
 
 use clap::{Parser, Subcommand};
 
+// Engines reserve fixed memory for the frame path (design §8); this makes it possible.
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
 #[derive(Parser)]
 #[command(name = "dfinenet", version, about = "DFineNet-RT: dense depth and ego-motion from RGB + sparse depth")]
 struct Cli {

@@ -89,7 +89,7 @@ unsafe fn with_engine(engine: *mut dfn_engine, body: impl FnOnce(&mut dfn_engine
 }
 
 /// Fills `config` with defaults: ABI fields set, no model sources, workers pinned, 1 s gap
-/// limit, valid depth required.
+/// limit, valid depth required, `DFN_DEFAULT_MEMORY_BUDGET` of fixed memory.
 ///
 /// # Safety
 /// `config` is NULL or points to writable memory for one `dfn_config`.
@@ -113,6 +113,7 @@ pub unsafe extern "C" fn dfn_config_init(config: *mut dfn_config) -> dfn_status 
         pose_model_data: std::ptr::null(),
         pose_model_len: 0,
         max_frame_gap_us: 1_000_000,
+        memory_budget_bytes: DFN_DEFAULT_MEMORY_BUDGET,
         pin_workers: 1,
         require_valid_depth: 1,
         reserved: [0; 6],
@@ -162,10 +163,13 @@ unsafe fn model_source(
 /// # Errors
 /// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_ABI_MISMATCH`, `DFN_STATUS_INVALID_ARGUMENT`,
 /// `DFN_STATUS_MODEL_IO`, `DFN_STATUS_MODEL_INVALID`, `DFN_STATUS_MODEL_CONTRACT`,
-/// `DFN_STATUS_THREAD`, `DFN_STATUS_PANIC`. On failure the reason is copied into `error_buf`
+/// `DFN_STATUS_THREAD`, `DFN_STATUS_FIXED_MEMORY` (the arena could not be reserved, or an
+/// earlier engine reserved a smaller one), `DFN_STATUS_OUT_OF_FIXED_MEMORY` (the warm-up
+/// frames did not fit the budget), `DFN_STATUS_PANIC`. On failure the reason is copied into `error_buf`
 /// (NUL-terminated, truncated to fit) and `*out_engine` is left untouched.
 ///
-/// Real time: NOT real-time: reads files, allocates, starts two threads. Thread-safe.
+/// Real time: NOT real-time: reads files, allocates, starts two threads, reserves the fixed
+/// arena and runs warm-up frames. Thread-safe.
 #[no_mangle]
 pub unsafe extern "C" fn dfn_engine_new(
     config: *const dfn_config,
@@ -215,6 +219,13 @@ pub unsafe extern "C" fn dfn_engine_new(
         config.pin_workers = c.pin_workers == 1;
         config.require_valid_depth = c.require_valid_depth == 1;
         config.max_frame_gap_us = (c.max_frame_gap_us > 0).then_some(c.max_frame_gap_us);
+        config.memory_budget_bytes = match usize::try_from(c.memory_budget_bytes) {
+            Ok(0) => None,
+            Ok(n) => Some(n),
+            Err(_) => {
+                return Err((DFN_STATUS_INVALID_ARGUMENT, "memory_budget_bytes does not fit this platform".into()))
+            }
+        };
         Engine::new(config).map_err(|e| (status_of(&e), e.to_string()))
     }));
     match result {
@@ -337,11 +348,11 @@ unsafe fn frame_view<'a>(f: &dfn_frame) -> Result<Frame<'a>, (dfn_status, &'stat
 /// `DFN_STATUS_FRAME_STRIDE`, `DFN_STATUS_FRAME_BUFFER`, `DFN_STATUS_DEPTH_SCALE`,
 /// `DFN_STATUS_DEPTH_SIZE_MISMATCH`, `DFN_STATUS_INTRINSICS`, `DFN_STATUS_TIMESTAMP`,
 /// `DFN_STATUS_NO_VALID_DEPTH`, `DFN_STATUS_OUTPUT_SIZE`, `DFN_STATUS_INFERENCE`,
-/// `DFN_STATUS_PANIC`, `DFN_STATUS_POISONED`.
+/// `DFN_STATUS_OUT_OF_FIXED_MEMORY`, `DFN_STATUS_PANIC`, `DFN_STATUS_POISONED`.
 ///
-/// Real time: no allocation in DFineNet's code, no thread creation; blocks until both worker
-/// threads finish (bounded by the graphs' run time). tract's own per-op allocations remain
-/// until the fixed-memory work lands (README). One thread at a time per handle.
+/// Real time: with fixed memory (the default) no call into the system allocator, tract's
+/// per-op tensors included; no thread creation; blocks until both worker threads finish
+/// (bounded by the graphs' run time). One thread at a time per handle.
 #[no_mangle]
 pub unsafe extern "C" fn dfn_engine_process(
     engine: *mut dfn_engine,

@@ -10,14 +10,21 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
 
 mod engine;
+mod memory;
 mod status;
 mod types;
 
 pub use engine::*;
+pub use memory::*;
 pub use status::*;
 pub use types::*;
 
 use std::ffi::c_char;
+
+// The unit tests build engines with the default config (fixed memory), as the C library does.
+#[cfg(test)]
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
 
 /// Library major version (equals Cargo.toml's; a test checks it).
 pub const DFN_VERSION_MAJOR: u32 = 0;

@@ -46,6 +46,12 @@ pub const DFN_STATUS_OUTPUT_SIZE: dfn_status = -28;
 pub const DFN_STATUS_INFERENCE: dfn_status = -30;
 /// A worker thread could not be started.
 pub const DFN_STATUS_THREAD: dfn_status = -31;
+/// Fixed memory could not be set up: the arena could not be reserved, or an earlier engine
+/// reserved a smaller one.
+pub const DFN_STATUS_FIXED_MEMORY: dfn_status = -32;
+/// The fixed-memory arena could not hold a frame (or the warm-up): the frame was dropped,
+/// the engine keeps working; raise `memory_budget_bytes`.
+pub const DFN_STATUS_OUT_OF_FIXED_MEMORY: dfn_status = -33;
 /// A Rust panic was caught; the handle is poisoned.
 pub const DFN_STATUS_PANIC: dfn_status = -90;
 /// An earlier panic poisoned this handle; free it and build a new one.
@@ -72,6 +78,8 @@ pub(crate) fn status_of(e: &EngineError) -> dfn_status {
         },
         EngineError::Inference { .. } => DFN_STATUS_INFERENCE,
         EngineError::Spawn { .. } => DFN_STATUS_THREAD,
+        EngineError::FixedMemory(_) => DFN_STATUS_FIXED_MEMORY,
+        EngineError::FixedMemoryExhausted { .. } => DFN_STATUS_OUT_OF_FIXED_MEMORY,
         EngineError::WorkerPanicked { .. } => DFN_STATUS_PANIC,
         EngineError::Poisoned => DFN_STATUS_POISONED,
     }
@@ -105,6 +113,8 @@ pub extern "C" fn dfn_status_str(status: dfn_status) -> *const c_char {
         DFN_STATUS_OUTPUT_SIZE => c"an output buffer has the wrong length",
         DFN_STATUS_INFERENCE => c"a graph failed to run",
         DFN_STATUS_THREAD => c"a worker thread could not be started",
+        DFN_STATUS_FIXED_MEMORY => c"fixed memory could not be reserved",
+        DFN_STATUS_OUT_OF_FIXED_MEMORY => c"the fixed-memory arena is full; raise memory_budget_bytes",
         DFN_STATUS_PANIC => c"a Rust panic was caught; the handle is poisoned",
         DFN_STATUS_POISONED => c"the handle is poisoned by an earlier panic",
         _ => c"unknown status",

@@ -7,7 +7,7 @@ use dfinenet_runtime::pose::{quaternion_xyzw, to_row_major};
 use dfinenet_runtime::{FrameResult, StageTimings};
 
 /// Version of the C ABI (structs and function signatures). Bumped on any incompatible change.
-pub const DFN_ABI_VERSION: u32 = 1;
+pub const DFN_ABI_VERSION: u32 = 2;
 /// Bytes `dfn_engine_last_error` may need, terminating NUL included.
 pub const DFN_ERROR_MAX_LEN: usize = 512;
 
@@ -47,12 +47,52 @@ pub struct dfn_config {
     pub pose_model_len: usize,
     /// A gap between frames above this drops the previous frame; 0 = never. Default 1 000 000 µs.
     pub max_frame_gap_us: u64,
+    /// Fixed memory for the frame path, bytes (default `DFN_DEFAULT_MEMORY_BUDGET`): reserved
+    /// and pre-faulted by the first engine; the library serves every allocation from it from
+    /// then on (0: the system allocator serves tract's per-frame tensors).
+    pub memory_budget_bytes: u64,
     /// 1: pin the two worker threads to the first two cores (default); 0: leave them to the OS.
     pub pin_workers: u8,
     /// 1: refuse frames without valid depth (default); 0: run them on RGB alone, flagged.
     pub require_valid_depth: u8,
     /// Reserved, zero.
     pub reserved: [u8; 6],
+}
+
+/// Default `dfn_config.memory_budget_bytes` (64 MiB).
+pub const DFN_DEFAULT_MEMORY_BUDGET: u64 = dfinenet_runtime::memory::DEFAULT_BUDGET_BYTES as u64;
+
+/// The fixed-memory pool's footprint (one pool per process, shared by every engine).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default)]
+pub struct dfn_memory_stats {
+    /// Size of the arena reserved at init, bytes (0: no fixed memory).
+    pub reserved_bytes: u64,
+    /// Bytes of the arena carved into blocks so far (the high-water mark; constant after
+    /// warm-up).
+    pub high_water_bytes: u64,
+    /// Bytes in blocks handed out now.
+    pub in_use_bytes: u64,
+    /// Most bytes handed out at once.
+    pub peak_in_use_bytes: u64,
+    /// Allocations served from the arena since it was reserved.
+    pub pool_allocations: u64,
+    /// Allocations the arena could not hold (each failed its frame with
+    /// `DFN_STATUS_OUT_OF_FIXED_MEMORY`).
+    pub overflow_allocations: u64,
+}
+
+impl From<dfinenet_runtime::memory::MemoryStats> for dfn_memory_stats {
+    fn from(m: dfinenet_runtime::memory::MemoryStats) -> Self {
+        Self {
+            reserved_bytes: m.reserved_bytes as u64,
+            high_water_bytes: m.high_water_bytes as u64,
+            in_use_bytes: m.in_use_bytes as u64,
+            peak_in_use_bytes: m.peak_in_use_bytes as u64,
+            pool_allocations: m.pool_allocations,
+            overflow_allocations: m.overflow_allocations,
+        }
+    }
 }
 
 /// One camera frame. Pointers are borrowed for the duration of the call only.
@@ -208,7 +248,8 @@ impl From<&FrameResult> for dfn_frame_result {
 
 // The same sizes are asserted with _Static_assert in tests/c/dfinenet_roundtrip.c.
 const _: () = {
-    assert!(std::mem::size_of::<dfn_config>() == 72);
+    assert!(std::mem::size_of::<dfn_config>() == 80);
+    assert!(std::mem::size_of::<dfn_memory_stats>() == 48);
     assert!(std::mem::size_of::<dfn_frame>() == 104);
     assert!(std::mem::size_of::<dfn_depth_out>() == 32);
     assert!(std::mem::size_of::<dfn_pose>() == 184);

@@ -7,6 +7,7 @@ use nalgebra::Isometry3;
 use crate::contract::ModelMetadata;
 use crate::error::{EngineError, FrameError, GraphKind};
 use crate::frame::{Frame, Intrinsics};
+use crate::memory::{self, MemoryStats};
 use crate::model::{GraphRunner, LoadedGraph, ModelSource};
 use crate::pose::{isometry_from_vec6, Trajectory};
 use crate::preprocess;
@@ -29,10 +30,19 @@ pub struct EngineConfig {
     pub require_valid_depth: bool,
     /// Pose of the first camera in the world (`T_world←first`); identity by default.
     pub world_from_first: Isometry3<f64>,
+    /// Fixed memory (design §8): reserve this many bytes at init for tract's per-frame
+    /// allocations; needs [`FixedMemory`](crate::memory::FixedMemory) as the global allocator.
+    /// `None`: every allocation goes to whatever global allocator the binary has.
+    pub memory_budget_bytes: Option<usize>,
+    /// Frames run on blank inputs inside [`Engine::new`], so that tract's caches and the
+    /// fixed pool's blocks exist before the first real frame (at least 2: the pose graph's
+    /// allocations differ on the first run).
+    pub warmup_frames: u32,
 }
 
 impl EngineConfig {
-    /// Defaults: pinned workers, a 1 s gap limit, valid depth required, world = first camera.
+    /// Defaults: pinned workers, a 1 s gap limit, valid depth required, world = first camera,
+    /// fixed memory with [`memory::DEFAULT_BUDGET_BYTES`], 3 warm-up frames.
     pub fn new(depth_model: ModelSource, pose_model: ModelSource) -> Self {
         Self {
             depth_model,
@@ -41,6 +51,8 @@ impl EngineConfig {
             max_frame_gap_us: Some(1_000_000),
             require_valid_depth: true,
             world_from_first: Isometry3::identity(),
+            memory_budget_bytes: Some(memory::DEFAULT_BUDGET_BYTES),
+            warmup_frames: 3,
         }
     }
 }
@@ -126,8 +138,8 @@ impl Job for GraphJob {
 }
 
 /// The DFineNet inference engine: owns both graphs, their workers, every buffer, and the
-/// trajectory. Build once at init; [`Engine::process`] then allocates nothing in our code
-/// (tract's own per-op allocations are measured in the README).
+/// trajectory. Build once at init; with fixed memory (the default), [`Engine::process`]
+/// then makes no call into the system allocator, tract's per-op tensors included.
 pub struct Engine {
     metadata: ModelMetadata,
     depth: Worker<GraphJob>,
@@ -142,6 +154,7 @@ pub struct Engine {
     poisoned: bool,
     max_frame_gap_us: Option<u64>,
     require_valid_depth: bool,
+    fixed_memory: bool,
 }
 
 impl std::fmt::Debug for Engine {
@@ -162,17 +175,26 @@ impl Engine {
     /// [`EngineError::Model`] naming what is wrong with a model (unreadable, corrupt,
     /// breaking the contract, or the two graphs disagreeing); [`EngineError::Spawn`].
     pub fn new(config: EngineConfig) -> Result<Self, EngineError> {
-        let depth_graph = LoadedGraph::load(GraphKind::Depth, &config.depth_model)?;
-        let pose_graph = LoadedGraph::load(GraphKind::Pose, &config.pose_model)?;
-        depth_graph.metadata.check_pair(&pose_graph.metadata)?;
-        if pose_graph.pruned_optional_output {
-            log::info!("pose graph: 'mask' output pruned (training-only)");
-        }
-        let depth_runner = GraphRunner::new(GraphKind::Depth, &depth_graph)?;
-        let pose_runner = GraphRunner::new(GraphKind::Pose, &pose_graph)?;
-        let [depth_core, pose_core] = if config.pin_workers { worker_cores() } else { [None, None] };
-        let depth = Worker::spawn(GraphKind::Depth, depth_core, Box::new(GraphJob(depth_runner)))?;
-        let pose = Worker::spawn(GraphKind::Pose, pose_core, Box::new(GraphJob(pose_runner)))?;
+        let fixed_memory = config.memory_budget_bytes.is_some();
+        let (depth_graph, pose_graph, depth, pose) = (|| {
+            let depth_graph = LoadedGraph::load(GraphKind::Depth, &config.depth_model)?;
+            let pose_graph = LoadedGraph::load(GraphKind::Pose, &config.pose_model)?;
+            depth_graph.metadata.check_pair(&pose_graph.metadata)?;
+            if pose_graph.pruned_optional_output {
+                log::info!("pose graph: 'mask' output pruned (training-only)");
+            }
+            let depth_runner = GraphRunner::new(GraphKind::Depth, &depth_graph)?;
+            let pose_runner = GraphRunner::new(GraphKind::Pose, &pose_graph)?;
+            // Reserved before the workers start, so that what they allocate from their first
+            // instruction in a fixed scope comes from the arena, whatever the timing.
+            if let Some(budget) = config.memory_budget_bytes {
+                memory::reserve(budget)?;
+            }
+            let [depth_core, pose_core] = if config.pin_workers { worker_cores() } else { [None, None] };
+            let depth = Worker::spawn(GraphKind::Depth, depth_core, fixed_memory, Box::new(GraphJob(depth_runner)))?;
+            let pose = Worker::spawn(GraphKind::Pose, pose_core, fixed_memory, Box::new(GraphJob(pose_runner)))?;
+            Ok::<_, EngineError>((depth_graph, pose_graph, depth, pose))
+        })()?;
         let (pw, ph) = pose_graph.metadata.pose_size;
         let pose_len = 3 * pw as usize * ph as usize;
         let metadata = depth_graph.metadata;
@@ -185,7 +207,7 @@ impl Engine {
             metadata.input_scale,
             metadata.training_data
         );
-        Ok(Self {
+        let mut engine = Self {
             metadata,
             depth,
             pose,
@@ -198,7 +220,67 @@ impl Engine {
             poisoned: false,
             max_frame_gap_us: config.max_frame_gap_us,
             require_valid_depth: config.require_valid_depth,
+            fixed_memory,
+        };
+        engine.warm_up(config.warmup_frames)?;
+        if engine.fixed_memory {
+            let m = memory::stats();
+            log::info!(
+                "fixed memory after {} warm-up frames: {:.1} of {:.1} MiB carved (high-water), {:.1} MiB in use at peak",
+                config.warmup_frames,
+                m.high_water_bytes as f64 / 1048576.0,
+                m.reserved_bytes as f64 / 1048576.0,
+                m.peak_in_use_bytes as f64 / 1048576.0
+            );
+        }
+        Ok(engine)
+    }
+
+    /// Runs both graphs `frames` times on their current (blank) inputs, so tract's caches
+    /// and the pool's blocks exist before the first real frame. The first run is one graph
+    /// after the other: each worker carves its blocks without the other interleaving, so the
+    /// arena's layout (and its high-water mark) is the same on every run of the program. The
+    /// others run concurrently, as in [`Engine::process`]. Fails if the arena cannot hold a
+    /// frame.
+    fn warm_up(&mut self, frames: u32) -> Result<(), EngineError> {
+        let overflows = memory::overflow_count();
+        for k in 0..frames {
+            if k == 0 {
+                self.depth.start()?;
+                self.depth.finish()?;
+                self.pose.start()?;
+                self.pose.finish()?;
+                continue;
+            }
+            self.depth.start()?;
+            let pose_started = self.pose.start();
+            let depth_done = self.depth.finish();
+            let pose_done = pose_started.and_then(|()| self.pose.finish());
+            depth_done?;
+            pose_done?;
+        }
+        self.check_fixed_memory("warm-up", overflows)
+    }
+
+    /// `FixedMemoryExhausted` if allocations overflowed the arena since `overflows_before`.
+    fn check_fixed_memory(&self, during: &'static str, overflows_before: u64) -> Result<(), EngineError> {
+        let overflows = memory::overflow_count() - overflows_before;
+        if !self.fixed_memory || overflows == 0 {
+            return Ok(());
+        }
+        let m = memory::stats();
+        Err(EngineError::FixedMemoryExhausted {
+            during,
+            reserved_bytes: m.reserved_bytes,
+            high_water_bytes: m.high_water_bytes,
+            overflows,
         })
+    }
+
+    /// The fixed-memory pool's footprint (process-wide: engines share one pool).
+    /// Real time: no allocation, bounded.
+    pub fn memory_stats(&self) -> MemoryStats {
+        memory::stats()
     }
 
     /// Depth output resolution (W, H).
@@ -252,16 +334,19 @@ impl Engine {
 
     /// Runs both graphs on `frame`; writes depth into `out` and returns the poses.
     ///
-    /// Real time: no allocation in our code, no thread creation; blocks until both
-    /// workers are done. On any error the engine's state (previous frame, trajectory,
+    /// Real time: no call into the system allocator with fixed memory (none in our code
+    /// either way), no thread creation; blocks until both workers are done. On any error the engine's state (previous frame, trajectory,
     /// timestamps) is exactly as before the call, and the next good frame is processed.
     ///
     /// # Errors
     /// [`EngineError::Frame`] for a frame or buffer that breaks a rule (each rule has its
     /// own [`FrameError`] variant); [`EngineError::Inference`] when tract fails;
+    /// [`EngineError::FixedMemoryExhausted`] when the frame did not fit the fixed arena;
     /// [`EngineError::WorkerPanicked`] / [`EngineError::Poisoned`] after a panic.
     pub fn process(&mut self, frame: &Frame<'_>, out: &mut DepthOut<'_>) -> Result<FrameResult, EngineError> {
         let start = Instant::now();
+        let _fixed_memory = self.fixed_memory.then(memory::FixedScope::enter);
+        let overflows_before = memory::overflow_count();
         if self.poisoned {
             return Err(EngineError::Poisoned);
         }
@@ -361,6 +446,9 @@ impl Engine {
             let (sw, sh) = (frame.rgb.width as usize, frame.rgb.height as usize);
             preprocess::resample_plane(depth, dw, dh, sensor, sw, sh);
         }
+
+        // A frame that needed more than the fixed arena fails loudly (design §8).
+        self.check_fixed_memory("a frame", overflows_before)?;
 
         // Commit: only now does the engine state change.
         let prev_from_current = if use_previous { isometry_from_vec6(&pose_vec6) } else { Isometry3::identity() };

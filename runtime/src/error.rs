@@ -210,6 +210,25 @@ pub enum EngineError {
     /// An earlier panic poisoned this engine.
     #[error("the engine is poisoned by an earlier panic; build a new one")]
     Poisoned,
+    /// Fixed memory was asked for and could not be set up (see [`crate::memory`]).
+    #[error(transparent)]
+    FixedMemory(#[from] crate::memory::MemoryError),
+    /// The fixed-memory arena could not hold what a warm-up or a frame needed: the frame
+    /// is dropped (engine state unchanged); raise the budget.
+    #[error(
+        "fixed memory exhausted during {during}: the {reserved_bytes}-byte arena is full \
+         ({high_water_bytes} bytes carved, {overflows} allocation(s) did not fit); raise the memory budget"
+    )]
+    FixedMemoryExhausted {
+        /// `warm-up` or `a frame`.
+        during: &'static str,
+        /// Arena size.
+        reserved_bytes: usize,
+        /// Bytes carved into blocks when it ran out.
+        high_water_bytes: usize,
+        /// Allocations that did not fit during that run.
+        overflows: u64,
+    },
     /// A worker thread could not be started.
     #[error("cannot start the {graph} worker thread: {source}")]
     Spawn {

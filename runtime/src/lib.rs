@@ -32,6 +32,7 @@ pub mod contract;
 mod engine;
 mod error;
 mod frame;
+pub mod memory;
 mod model;
 pub mod pose;
 pub mod preprocess;

@@ -1,18 +1,92 @@
 //! Long-lived worker threads that run one graph each, so that the depth and pose graphs
 //! of a frame run concurrently on the two cores (design §3).
 //!
-//! A job is a `Box` made at init that travels to the worker and back over two bounded
-//! crossbeam channels; moving a `Box` allocates nothing, and the channels' slots are
-//! allocated when they are created. Threads are created in [`Worker::spawn`], pinned to a
-//! core where the OS allows, and joined on drop — never one per frame.
+//! A job is a `Box` made at init that travels to the worker and back through two one-value
+//! [`Slot`]s (a mutex and a condition variable each, made at init); moving a `Box` allocates
+//! nothing and neither does waiting. crossbeam's channels were used here first, but a blocking
+//! `recv` allocates a waiter context the first time a thread blocks and a waiter list the
+//! first time two parties wait: whether that happened during warm-up or thousands of frames
+//! later depended on timing, which the fixed-memory proof caught. Threads are created in
+//! [`Worker::spawn`], pinned to a core where the OS allows, and joined on drop — never one per
+//! frame.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use crossbeam::channel::{bounded, Receiver, Sender};
-
 use crate::error::{EngineError, GraphKind};
+
+/// A one-value handoff between two threads that can be closed. Waiting is a futex wait:
+/// no allocation, ever.
+struct Slot<T> {
+    state: Mutex<SlotState<T>>,
+    changed: Condvar,
+}
+
+struct SlotState<T> {
+    value: Option<T>,
+    closed: bool,
+}
+
+impl<T> Slot<T> {
+    fn new() -> Self {
+        Self { state: Mutex::new(SlotState { value: None, closed: false }), changed: Condvar::new() }
+    }
+
+    /// A panic while holding this lock cannot leave the state half-written (it is one
+    /// assignment), so a poisoned lock is used as is.
+    fn lock(&self) -> MutexGuard<'_, SlotState<T>> {
+        self.state.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Puts `value` in the empty slot; gives it back if the slot is closed or full.
+    fn put(&self, value: T) -> Result<(), T> {
+        let mut state = self.lock();
+        if state.closed || state.value.is_some() {
+            return Err(value);
+        }
+        state.value = Some(value);
+        drop(state);
+        self.changed.notify_one();
+        Ok(())
+    }
+
+    /// Waits for a value; `None` once the slot is closed and empty.
+    fn take(&self) -> Option<T> {
+        let mut state = self.lock();
+        loop {
+            if let Some(value) = state.value.take() {
+                return Some(value);
+            }
+            if state.closed {
+                return None;
+            }
+            state = self.changed.wait(state).unwrap_or_else(std::sync::PoisonError::into_inner);
+        }
+    }
+
+    fn close(&self) {
+        self.lock().closed = true;
+        self.changed.notify_all();
+    }
+}
+
+/// The two slots between the engine and one worker.
+struct Handoff<J> {
+    to_worker: Slot<Box<J>>,
+    from_worker: Slot<Done<J>>,
+}
+
+/// Closes `from_worker` when the worker thread ends, however it ends, so the engine's wait
+/// returns instead of hanging.
+struct CloseOnExit<J>(Arc<Handoff<J>>);
+
+impl<J> Drop for CloseOnExit<J> {
+    fn drop(&mut self) {
+        self.0.from_worker.close();
+    }
+}
 
 /// Work a worker can do on its own data.
 pub(crate) trait Job: Send + 'static {
@@ -31,16 +105,21 @@ struct Done<J> {
 pub(crate) struct Worker<J: Job> {
     graph: GraphKind,
     idle: Option<Box<J>>,
-    to_worker: Option<Sender<Box<J>>>,
-    from_worker: Receiver<Done<J>>,
+    handoff: Arc<Handoff<J>>,
     thread: Option<JoinHandle<()>>,
 }
 
 impl<J: Job> Worker<J> {
-    /// Starts the thread `dfn-<graph>`, pinned to `core` when given and available.
-    pub fn spawn(graph: GraphKind, core: Option<core_affinity::CoreId>, job: Box<J>) -> Result<Self, EngineError> {
-        let (to_worker, jobs) = bounded::<Box<J>>(1);
-        let (done, from_worker) = bounded::<Done<J>>(1);
+    /// Starts the thread `dfn-<graph>`, pinned to `core` when given and available; with
+    /// `fixed_memory` its allocations (tract's tensors) come from the fixed arena.
+    pub fn spawn(
+        graph: GraphKind,
+        core: Option<core_affinity::CoreId>,
+        fixed_memory: bool,
+        job: Box<J>,
+    ) -> Result<Self, EngineError> {
+        let handoff = Arc::new(Handoff::<J> { to_worker: Slot::new(), from_worker: Slot::new() });
+        let theirs = CloseOnExit(Arc::clone(&handoff));
         let thread = std::thread::Builder::new()
             .name(format!("dfn-{graph}"))
             .spawn(move || {
@@ -51,19 +130,21 @@ impl<J: Job> Worker<J> {
                         log::warn!("{graph} worker: could not pin to core {}", core.id);
                     }
                 }
-                for mut job in jobs {
+                let _fixed_memory = fixed_memory.then(crate::memory::FixedScope::enter);
+                let handoff = &theirs.0;
+                while let Some(mut job) = handoff.to_worker.take() {
                     let start = Instant::now();
                     let result = match catch_unwind(AssertUnwindSafe(|| job.run())) {
                         Ok(r) => r,
                         Err(_) => Err(EngineError::WorkerPanicked { graph }),
                     };
-                    if done.send(Done { job, result, elapsed: start.elapsed() }).is_err() {
+                    if handoff.from_worker.put(Done { job, result, elapsed: start.elapsed() }).is_err() {
                         break;
                     }
                 }
             })
             .map_err(|source| EngineError::Spawn { graph, source })?;
-        Ok(Self { graph, idle: Some(job), to_worker: Some(to_worker), from_worker, thread: Some(thread) })
+        Ok(Self { graph, idle: Some(job), handoff, thread: Some(thread) })
     }
 
     /// The idle job, to fill inputs or read outputs. Fails only if the job was lost with
@@ -75,18 +156,18 @@ impl<J: Job> Worker<J> {
     /// Sends the idle job to the thread.
     pub fn start(&mut self) -> Result<(), EngineError> {
         let gone = EngineError::WorkerPanicked { graph: self.graph };
-        let (Some(job), Some(tx)) = (self.idle.take(), self.to_worker.as_ref()) else {
+        let Some(job) = self.idle.take() else {
             return Err(gone);
         };
-        tx.send(job).map_err(|e| {
-            self.idle = Some(e.into_inner());
+        self.handoff.to_worker.put(job).map_err(|job| {
+            self.idle = Some(job);
             gone
         })
     }
 
     /// Waits for the started job; it is idle again afterwards. Returns its run time.
     pub fn finish(&mut self) -> Result<Duration, EngineError> {
-        let done = self.from_worker.recv().map_err(|_| EngineError::WorkerPanicked { graph: self.graph })?;
+        let done = self.handoff.from_worker.take().ok_or(EngineError::WorkerPanicked { graph: self.graph })?;
         self.idle = Some(done.job);
         done.result.map(|()| done.elapsed)
     }
@@ -94,8 +175,8 @@ impl<J: Job> Worker<J> {
 
 impl<J: Job> Drop for Worker<J> {
     fn drop(&mut self) {
-        // Closing the job channel ends the worker's loop.
-        self.to_worker = None;
+        // Closing the job slot ends the worker's loop.
+        self.handoff.to_worker.close();
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();
         }

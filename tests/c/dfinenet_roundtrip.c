@@ -20,7 +20,8 @@
 #endif
 
 /* Layout the Rust side asserts too (ffi/src/types.rs). */
-STATIC_ASSERT(sizeof(dfn_config) == 72, "dfn_config layout");
+STATIC_ASSERT(sizeof(dfn_config) == 80, "dfn_config layout");
+STATIC_ASSERT(sizeof(dfn_memory_stats) == 48, "dfn_memory_stats layout");
 STATIC_ASSERT(sizeof(dfn_frame) == 104, "dfn_frame layout");
 STATIC_ASSERT(sizeof(dfn_depth_out) == 32, "dfn_depth_out layout");
 STATIC_ASSERT(sizeof(dfn_pose) == 184, "dfn_pose layout");

@@ -6,6 +6,10 @@ use dfinenet_runtime::{
 };
 use dfinenet_tests::{fixture_config, fixture_engine, Reference};
 
+// The product's allocator: engines reserve fixed memory by default (design §8).
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
 /// Runs reference frame 0, then `bad`, then reference frame 1, and checks that frame 1's
 /// outputs are bitwise those of an engine that never saw the bad frame.
 fn refused_without_side_effects(bad: impl Fn(&Reference) -> (Frame<'_>, bool), expect: impl Fn(&EngineError) -> bool) {

@@ -1,15 +1,20 @@
 //! The C surface, from C: real C11 and C++17 programs built against libdfinenet.a with the
 //! link line rustc prints (`--print native-static-libs`), run on the fixture models, and
 //! compared with the Rust API's results for the same frames; the header alone, and in two
-//! translation units; the same program under AddressSanitizer + UBSan and under valgrind.
+//! translation units; the same program under AddressSanitizer + UBSan and under valgrind;
+//! and valgrind's heap-allocation count of a C program, the same for K and 2K frames.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use dfinenet::{dfn_frame_result, DFN_FLAG_NO_PREVIOUS_FRAME};
+use dfinenet_ffi::{dfn_frame_result, DFN_FLAG_NO_PREVIOUS_FRAME};
 use dfinenet_runtime::pose::{isometry_from_vec6, quaternion_xyzw, to_row_major};
 use dfinenet_runtime::DepthOut;
 use dfinenet_tests::{fixture_engine, fixtures_dir, model, Reference};
+
+// The product's allocator: engines reserve fixed memory by default (design §8).
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
@@ -44,7 +49,7 @@ fn build_static_library() -> (PathBuf, Vec<String>) {
     let mut build = Command::new(cargo);
     build
         .current_dir(workspace())
-        .args(["build", "--locked", "-q", "-p", "dfinenet-ffi", "--lib"])
+        .args(["build", "--locked", "-q", "-p", "libdfinenet", "--lib"])
         .env("CARGO_TARGET_DIR", &target);
     if release {
         build.arg("--release");
@@ -227,4 +232,42 @@ fn the_header_stands_alone_and_links_from_two_translation_units() {
         let out = run(&mut Command::new(&exe));
         assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), env!("CARGO_PKG_VERSION"));
     }
+}
+
+/// valgrind's "total heap usage: A allocs, F frees, …" of a run.
+fn heap_usage(stderr: &str) -> (u64, u64) {
+    let line = stderr.lines().find_map(|l| l.split("total heap usage:").nth(1)).expect("no heap summary from valgrind");
+    // " 21,506 allocs, 21,400 frees, 9,876,543 bytes allocated" (thousands separated by commas)
+    let tokens: Vec<&str> = line.split_whitespace().collect();
+    let number = |i: usize| tokens[i].replace(',', "").parse::<u64>().unwrap();
+    assert_eq!((tokens[1], tokens[3]), ("allocs,", "frees,"), "unexpected valgrind summary: {line}");
+    (number(0), number(2))
+}
+
+#[test]
+fn c_frame_loop_heap_allocations_do_not_grow_with_frames_under_valgrind() {
+    let lib = static_library();
+    let dir = tempfile::tempdir().unwrap();
+    let exe = dir.path().join("frames");
+    compile("gcc", "c11", &["dfinenet_frames.c"], &[], &exe, &lib);
+    let mut args = program_args(Path::new("unused"));
+    args.pop();
+    const K: u32 = 30;
+    let runs: Vec<((u64, u64), String)> = [K, 2 * K]
+        .iter()
+        .map(|frames| {
+            let out = run(Command::new("valgrind")
+                .args(["--error-exitcode=99", "--leak-check=no"])
+                .arg(&exe)
+                .args(&args)
+                .arg(frames.to_string()));
+            let stdout = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+            (heap_usage(&String::from_utf8_lossy(&out.stderr)), stdout)
+        })
+        .collect();
+    println!("K = {K}: {:?}\n2K: {:?}", runs[0], runs[1]);
+    let high_water = |s: &str| s.split_whitespace().nth(3).unwrap().to_owned();
+    assert!(runs[0].1.ends_with("overflows 0") && runs[1].1.ends_with("overflows 0"), "{runs:?}");
+    assert_eq!(high_water(&runs[0].1), high_water(&runs[1].1), "high-water mark grew with frames");
+    assert_eq!(runs[0].0, runs[1].0, "heap allocations/frees grew with the number of frames: {runs:?}");
 }

@@ -4,6 +4,10 @@
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, FrameFlags, ModelSource};
 use dfinenet_tests::{fixture_config, fixture_engine, model, Reference, SyntheticFrame};
 
+// The product's allocator: engines reserve fixed memory by default (design §8).
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
 fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)

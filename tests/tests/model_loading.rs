@@ -4,6 +4,10 @@
 use dfinenet_runtime::{Engine, EngineConfig, EngineError, GraphKind, ModelError, ModelSource};
 use dfinenet_tests::{fixture_config, model};
 
+// The product's allocator: engines reserve fixed memory by default (design §8).
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
 fn load(depth: ModelSource, pose: ModelSource) -> Result<Engine, EngineError> {
     let mut config = EngineConfig::new(depth, pose);
     config.pin_workers = false;

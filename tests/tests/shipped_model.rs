@@ -5,6 +5,10 @@
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Intrinsics, ModelSource};
 use dfinenet_tests::{shipped_model_dir, Reference};
 
+// The product's allocator: engines reserve fixed memory by default (design §8).
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
 #[test]
 fn shipped_model_matches_pytorch() {
     let dir = shipped_model_dir("dfinenet-rt");

@@ -1,19 +1,32 @@
 //! How many times the frame path calls the system allocator, and how much it asks for:
 //! the whole `Engine::process`, and the depth graph alone (frames after
 //! `drop_previous_frame` run no pose graph). Our own code allocates nothing (see the
-//! `no_alloc_frame_path` test), so what this counts is tract's per-op output tensors.
+//! `no_alloc_frame_path` test), so with `--memory system` what this counts is tract's per-op
+//! output tensors; with `--memory fixed` (the engine's default) it counts what still reaches
+//! the system allocator — zero is the claim (design §8).
 //!
-//! `cargo run --release -p dfinenet-benches --bin alloc_census -- --frames 200`
+//! `alloc_census --frames 200 --memory system` (binary in the shared target's release/ or debug/)
 
 use std::path::PathBuf;
 
 use clap::Parser;
-use dfinenet_benches::{disarm, reset_and_arm, AllocCounts, CountingAllocator};
+use clap::ValueEnum;
+use dfinenet_runtime::memory::{AllocCounts, CountingAllocator, FixedMemory};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource};
 use dfinenet_tests::{model, SyntheticFrame};
 
+/// The product's allocator over a counter: what the pool does not serve is counted.
 #[global_allocator]
-static GLOBAL: CountingAllocator = CountingAllocator;
+static GLOBAL: FixedMemory<CountingAllocator> = FixedMemory::new(CountingAllocator::system());
+
+/// Where tract's per-frame tensors come from.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Memory {
+    /// The fixed arena the engine reserves at init (the default engine config).
+    Fixed,
+    /// The system allocator (no reservation).
+    System,
+}
 
 #[derive(Parser)]
 #[command(about = "Counts system-allocator calls per frame on the engine's frame path")]
@@ -33,6 +46,9 @@ struct Args {
     /// Frames measured (after 10 warm-up frames).
     #[arg(long, default_value_t = 100)]
     frames: u64,
+    /// Fixed memory (the engine's default) or the system allocator.
+    #[arg(long, value_enum, default_value = "system")]
+    memory: Memory,
     /// Write the figures as JSON here too.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -51,7 +67,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let depth = args.depth.unwrap_or_else(|| model("depth.onnx"));
     let pose = args.pose.unwrap_or_else(|| model("pose.onnx"));
-    let mut engine = Engine::new(EngineConfig::new(ModelSource::path(&depth), ModelSource::path(&pose)))?;
+    let mut config = EngineConfig::new(ModelSource::path(&depth), ModelSource::path(&pose));
+    if let Memory::System = args.memory {
+        config.memory_budget_bytes = None;
+    }
+    let mut engine = Engine::new(config)?;
     let (w, h) = engine.depth_size();
     let mut out = vec![0.0f32; (w * h) as usize];
     let frames: Vec<SyntheticFrame> = (0..8).map(|k| SyntheticFrame::new(args.width, args.height, k)).collect();
@@ -68,13 +88,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Ok(())
     };
     run(&mut engine, 10, false)?;
-    reset_and_arm();
+    CountingAllocator::arm();
     run(&mut engine, args.frames, false)?;
-    let whole = disarm();
+    let whole = CountingAllocator::disarm();
     run(&mut engine, 10, true)?;
-    reset_and_arm();
+    CountingAllocator::arm();
     run(&mut engine, args.frames, true)?;
-    let depth_only = disarm();
+    let depth_only = CountingAllocator::disarm();
 
     let report = serde_json::json!({
         "depth_model": depth.display().to_string(),
@@ -83,10 +103,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "depth_size": [w, h],
         "pose_size": engine.pose_size(),
         "frames": args.frames,
+        "memory": format!("{:?}", args.memory).to_lowercase(),
+        "fixed_memory_reserved_bytes": engine.memory_stats().reserved_bytes,
+        "fixed_memory_high_water_bytes": engine.memory_stats().high_water_bytes,
         "whole_frame": per_frame(whole, args.frames),
         "depth_graph_frame": per_frame(depth_only, args.frames),
     });
-    println!("allocation census, {} frames after 10 warm-up, sensor {}x{}", args.frames, args.width, args.height);
+    println!(
+        "allocation census, {} frames after 10 warm-up, sensor {}x{}, {:?} memory: system-allocator calls",
+        args.frames, args.width, args.height, args.memory
+    );
     println!("  depth {}  pose {}", depth.display(), pose.display());
     for (name, c) in [("whole frame (depth + pose)", whole), ("depth graph only", depth_only)] {
         let f = args.frames.max(1) as f64;
@@ -95,6 +121,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             c.allocs as f64 / f,
             c.frees as f64 / f,
             c.bytes as f64 / f
+        );
+    }
+    let m = engine.memory_stats();
+    if m.reserved_bytes > 0 {
+        println!(
+            "  fixed memory: {:.1} MiB reserved, high-water {:.2} MiB, peak in use {:.2} MiB, {} overflow(s)",
+            m.reserved_bytes as f64 / 1048576.0,
+            m.high_water_bytes as f64 / 1048576.0,
+            m.peak_in_use_bytes as f64 / 1048576.0,
+            m.overflow_allocations
         );
     }
     if let Some(path) = args.json {

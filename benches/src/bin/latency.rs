@@ -27,6 +27,20 @@ enum Api {
     C,
 }
 
+/// Where tract's per-frame tensors come from.
+#[derive(Clone, Copy, Debug, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+enum Memory {
+    /// The fixed arena the engine reserves at init (the default config).
+    Fixed,
+    /// The system allocator (glibc malloc), for comparison.
+    System,
+}
+
+// The product's allocator; `--memory system` simply reserves nothing, so it passes through.
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
 #[derive(Clone, Copy, Debug, ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
 enum Pace {
@@ -52,6 +66,9 @@ struct Args {
     /// Camera rate or flat out.
     #[arg(long, value_enum, default_value = "flat")]
     pace: Pace,
+    /// Fixed memory (the default engine config) or the system allocator.
+    #[arg(long, value_enum, default_value = "fixed")]
+    memory: Memory,
     /// Budget and defaults.
     #[arg(long, default_value_os_t = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/latency_budget.json")))]
     config: PathBuf,
@@ -113,15 +130,25 @@ fn record(width: u32, height: u32, n: usize) -> Result<Vec<Recorded>, Box<dyn st
 /// Processes one frame through the chosen API.
 enum Driver {
     Rust(Box<Engine>),
-    C(*mut dfinenet::dfn_engine),
+    C(*mut dfinenet_ffi::dfn_engine),
 }
 
 impl Driver {
-    fn new(api: Api, depth: &PathBuf, pose: &PathBuf, pin: bool) -> Result<Self, Box<dyn std::error::Error>> {
+    fn new(
+        api: Api,
+        memory: Memory,
+        depth: &PathBuf,
+        pose: &PathBuf,
+        pin: bool,
+    ) -> Result<Self, Box<dyn std::error::Error>> {
+        let fixed = matches!(memory, Memory::Fixed);
         match api {
             Api::Rust => {
                 let mut config = EngineConfig::new(ModelSource::path(depth), ModelSource::path(pose));
                 config.pin_workers = pin;
+                if !fixed {
+                    config.memory_budget_bytes = None;
+                }
                 Ok(Driver::Rust(Box::new(Engine::new(config)?)))
             }
             Api::C => {
@@ -129,19 +156,22 @@ impl Driver {
                     CString::new(depth.to_string_lossy().as_bytes())?,
                     CString::new(pose.to_string_lossy().as_bytes())?,
                 );
-                let mut config = std::mem::MaybeUninit::<dfinenet::dfn_config>::uninit();
+                let mut config = std::mem::MaybeUninit::<dfinenet_ffi::dfn_config>::uninit();
                 let mut engine = std::ptr::null_mut();
-                let mut err = [0 as std::ffi::c_char; dfinenet::DFN_ERROR_MAX_LEN];
+                let mut err = [0 as std::ffi::c_char; dfinenet_ffi::DFN_ERROR_MAX_LEN];
                 // SAFETY: valid pointers to local storage; strings NUL-terminated and alive.
                 let status = unsafe {
-                    dfinenet::dfn_config_init(config.as_mut_ptr());
+                    dfinenet_ffi::dfn_config_init(config.as_mut_ptr());
                     let mut config = config.assume_init();
                     config.depth_model_path = d.as_ptr();
                     config.pose_model_path = p.as_ptr();
                     config.pin_workers = u8::from(pin);
-                    dfinenet::dfn_engine_new(&config, &mut engine, err.as_mut_ptr(), err.len())
+                    if !fixed {
+                        config.memory_budget_bytes = 0;
+                    }
+                    dfinenet_ffi::dfn_engine_new(&config, &mut engine, err.as_mut_ptr(), err.len())
                 };
-                if status != dfinenet::DFN_STATUS_OK {
+                if status != dfinenet_ffi::DFN_STATUS_OK {
                     // SAFETY: dfn_engine_new NUL-terminates the message.
                     let msg = unsafe { std::ffi::CStr::from_ptr(err.as_ptr()) };
                     return Err(format!("dfn_engine_new: {}", msg.to_string_lossy()).into());
@@ -157,7 +187,7 @@ impl Driver {
             Driver::C(e) => {
                 let (mut w, mut h) = (0, 0);
                 // SAFETY: a live handle; valid out-pointers.
-                unsafe { dfinenet::dfn_engine_model_size(*e, &mut w, &mut h) };
+                unsafe { dfinenet_ffi::dfn_engine_model_size(*e, &mut w, &mut h) };
                 (w, h)
             }
         }
@@ -185,14 +215,14 @@ impl Driver {
                     .map_err(|e| e.to_string())
             }
             Driver::C(e) => {
-                let frame = dfinenet::dfn_frame {
+                let frame = dfinenet_ffi::dfn_frame {
                     timestamp_us: ts,
                     rgb: f.rgb.as_ptr(),
                     rgb_len: f.rgb.len(),
                     rgb_stride_bytes: 3 * w as usize,
                     width: w,
                     height: h,
-                    depth_format: dfinenet::DFN_DEPTH_U16,
+                    depth_format: dfinenet_ffi::DFN_DEPTH_U16,
                     depth_scale: 5000.0,
                     depth: f.depth.as_ptr().cast(),
                     depth_len: f.depth.len(),
@@ -202,20 +232,20 @@ impl Driver {
                     cx_px: intrinsics.cx_px,
                     cy_px: intrinsics.cy_px,
                 };
-                let dout = dfinenet::dfn_depth_out {
+                let dout = dfinenet_ffi::dfn_depth_out {
                     model_res: out.as_mut_ptr(),
                     model_res_len: out.len(),
                     sensor_res: std::ptr::null_mut(),
                     sensor_res_len: 0,
                 };
-                let mut result = std::mem::MaybeUninit::<dfinenet::dfn_frame_result>::uninit();
+                let mut result = std::mem::MaybeUninit::<dfinenet_ffi::dfn_frame_result>::uninit();
                 // SAFETY: all pointers valid for the call.
-                let status = unsafe { dfinenet::dfn_engine_process(*e, &frame, &dout, result.as_mut_ptr()) };
-                if status == dfinenet::DFN_STATUS_OK {
+                let status = unsafe { dfinenet_ffi::dfn_engine_process(*e, &frame, &dout, result.as_mut_ptr()) };
+                if status == dfinenet_ffi::DFN_STATUS_OK {
                     Ok(None)
                 } else {
                     // SAFETY: static string.
-                    Err(unsafe { std::ffi::CStr::from_ptr(dfinenet::dfn_status_str(status)) }
+                    Err(unsafe { std::ffi::CStr::from_ptr(dfinenet_ffi::dfn_status_str(status)) }
                         .to_string_lossy()
                         .into_owned())
                 }
@@ -228,7 +258,7 @@ impl Drop for Driver {
     fn drop(&mut self) {
         if let Driver::C(e) = self {
             // SAFETY: a live handle, freed once.
-            unsafe { dfinenet::dfn_engine_free(*e) };
+            unsafe { dfinenet_ffi::dfn_engine_free(*e) };
         }
     }
 }
@@ -237,6 +267,10 @@ impl Drop for Driver {
 struct Report {
     api: Api,
     pace: Pace,
+    memory: Memory,
+    /// The fixed arena (0 with `--memory system`) and how much of it was carved.
+    fixed_memory_reserved_bytes: usize,
+    fixed_memory_high_water_bytes: usize,
     depth_model: String,
     pose_model: String,
     sensor: [u32; 2],
@@ -271,7 +305,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (w, h) = (budget.sensor_width, budget.sensor_height);
     let frames = args.frames.unwrap_or(budget.frames);
     let recorded = record(w, h, 16)?;
-    let mut driver = Driver::new(args.api, &depth, &pose, args.pin)?;
+    let mut driver = Driver::new(args.api, args.memory, &depth, &pose, args.pin)?;
     let (mw, mh) = driver.model_size();
     let mut out = vec![0.0f32; (mw * mh) as usize];
     let period = Duration::from_secs_f64(1.0 / budget.camera_rate_hz);
@@ -312,6 +346,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let report = Report {
         api: args.api,
         pace: args.pace,
+        memory: args.memory,
+        fixed_memory_reserved_bytes: dfinenet_runtime::memory::stats().reserved_bytes,
+        fixed_memory_high_water_bytes: dfinenet_runtime::memory::stats().high_water_bytes,
         depth_model: depth.display().to_string(),
         pose_model: pose.display().to_string(),
         sensor: [w, h],
@@ -336,9 +373,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         unix_time_s: std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs()),
     };
     println!(
-        "latency {:?} API, {:?} pace, {}x{} -> depth {}x{}, {} frames after {} warm-up, on {} ({} cores, {})",
+        "latency {:?} API, {:?} pace, {:?} memory, {}x{} -> depth {}x{}, {} frames after {} warm-up, on {} ({} cores, {})",
         report.api,
         report.pace,
+        report.memory,
         w,
         h,
         mw,
@@ -360,6 +398,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         report.jitter_std_ms
     );
     println!("  CPU {:.2} ms/frame, peak RSS {:.1} MiB", report.cpu_ms_per_frame, report.peak_rss_mib);
+    if report.fixed_memory_reserved_bytes > 0 {
+        println!(
+            "  fixed memory {:.1} MiB reserved, high-water {:.2} MiB",
+            report.fixed_memory_reserved_bytes as f64 / 1048576.0,
+            report.fixed_memory_high_water_bytes as f64 / 1048576.0
+        );
+    }
     println!("  budget p99 <= {:.1} ms: {}", budget.budget_p99_ms, verdict);
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")?;

@@ -1,0 +1,92 @@
+/*
+ * Runs N frames through libdfinenet and prints the fixed-memory footprint: with the
+ * default config the frame path makes no heap allocation after dfn_engine_new, so under
+ * valgrind the "total heap usage" of a run is the same for N = K and N = 2K frames
+ * (tests/tests/c_api.rs checks that).
+ *
+ * usage: dfinenet_frames DEPTH.onnx POSE.onnx W H SCALE RGB0 DEPTH0 RGB1 DEPTH1 N
+ * prints: "frames N high_water BYTES overflows COUNT"
+ */
+#include "dfinenet.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+
+static void *read_file(const char *path) {
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "cannot open %s\n", path);
+        exit(2);
+    }
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    void *buf = malloc((size_t)n);
+    if (!buf || fread(buf, 1, (size_t)n, f) != (size_t)n) {
+        fprintf(stderr, "cannot read %s\n", path);
+        exit(2);
+    }
+    fclose(f);
+    return buf;
+}
+
+int main(int argc, char **argv) {
+    if (argc != 11) {
+        fprintf(stderr, "usage: %s DEPTH POSE W H SCALE RGB0 DEPTH0 RGB1 DEPTH1 N\n", argv[0]);
+        return 2;
+    }
+    uint32_t w = (uint32_t)atoi(argv[3]), h = (uint32_t)atoi(argv[4]);
+    float scale = (float)atof(argv[5]);
+    void *rgb[2] = {read_file(argv[6]), read_file(argv[8])};
+    void *depth[2] = {read_file(argv[7]), read_file(argv[9])};
+    long frames = atol(argv[10]);
+
+    dfn_config config;
+    dfn_config_init(&config);
+    config.depth_model_path = argv[1];
+    config.pose_model_path = argv[2];
+    config.pin_workers = 0;
+    dfn_engine *engine = NULL;
+    char err[DFN_ERROR_MAX_LEN];
+    if (dfn_engine_new(&config, &engine, err, sizeof err) != DFN_STATUS_OK) {
+        fprintf(stderr, "dfn_engine_new: %s\n", err);
+        return 1;
+    }
+    float *out = (float *)malloc(sizeof(float) * w * h); /* made once, before the frame loop */
+    dfn_frame_result result;
+    for (long k = 0; k < frames; k++) {
+        dfn_frame frame = {0};
+        frame.timestamp_us = 1000000u + 33333u * (uint64_t)k;
+        frame.rgb = (const uint8_t *)rgb[k % 2];
+        frame.rgb_len = (size_t)w * h * 3;
+        frame.rgb_stride_bytes = (size_t)w * 3;
+        frame.width = w;
+        frame.height = h;
+        frame.depth_format = DFN_DEPTH_U16;
+        frame.depth_scale = scale;
+        frame.depth = depth[k % 2];
+        frame.depth_len = (size_t)w * h;
+        frame.depth_stride_px = w;
+        frame.fx_px = 50.0;
+        frame.fy_px = 50.0;
+        frame.cx_px = 31.5;
+        frame.cy_px = 23.5;
+        dfn_depth_out dout = {out, (size_t)w * h, NULL, 0};
+        dfn_status s = dfn_engine_process(engine, &frame, &dout, &result);
+        if (s != DFN_STATUS_OK) {
+            fprintf(stderr, "frame %ld: %s\n", k, dfn_status_str(s));
+            return 1;
+        }
+    }
+    dfn_memory_stats m;
+    dfn_memory_stats_get(&m);
+    printf("frames %ld high_water %llu overflows %llu\n", frames, (unsigned long long)m.high_water_bytes,
+           (unsigned long long)m.overflow_allocations);
+    dfn_engine_free(engine);
+    free(out);
+    for (int i = 0; i < 2; i++) {
+        free(rgb[i]);
+        free(depth[i]);
+    }
+    return 0;
+}
