@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Merges one benchmark run (scripts/bench-report.sh) into benches/report/latest.{json,md}:
-our latency binary (Rust API flat and at camera rate, C API flat) against ONNX Runtime on the
+our latency binary (Rust API flat and at camera rate, C API flat; fixed memory, and the Rust
+API flat once more on the system allocator) against ONNX Runtime on the
 same graphs and frames, the ours/ORT ratios for p50 and p99, and achieved GFLOP/s against
 this CPU's peak."""
 
@@ -15,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from onnx_flops import cpu_peak_gflops, graph_flops  # noqa: E402
 
 run_dir, out_dir = Path(sys.argv[1]), Path(sys.argv[2])
-ours = {k: json.loads((run_dir / f"latency_{k}.json").read_text()) for k in ("rust_flat", "rust_camera", "c_flat")}
+ours = {k: json.loads((run_dir / f"latency_{k}.json").read_text()) for k in ("rust_flat", "rust_camera", "c_flat", "rust_flat_system")}
 ort = json.loads((run_dir / "ort.json").read_text())
 depth, pose = ours["rust_flat"]["depth_model"], ours["rust_flat"]["pose_model"]
 flops = {"depth": graph_flops(depth), "pose": graph_flops(pose)}
@@ -61,6 +62,20 @@ lines = [
 ]
 for name, r in ours.items():
     lines.append(f"| {name.replace('_', ' ')} | {r['p50_ms']:.2f} | {r['p90_ms']:.2f} | {r['p99_ms']:.2f} | {r['p999_ms']:.2f} | {r['max_ms']:.2f} | {r['jitter_std_ms']:.2f} | {r['cpu_ms_per_frame']:.1f} | {r['peak_rss_mib']:.0f} | {r['verdict']} |")
+fx, sy = ours["rust_flat"], ours["rust_flat_system"]
+lines += [
+    "",
+    "## Fixed memory against the system allocator (Rust API, flat)",
+    "",
+    f"Fixed memory: {fx['fixed_memory_reserved_bytes'] / 2**20:.0f} MiB arena reserved at init, "
+    f"{fx['fixed_memory_high_water_bytes'] / 2**20:.2f} MiB carved (high-water) by the warm-up; 0 system-allocator calls per frame "
+    "(`alloc_census --memory fixed`, tests `fixed_memory_*`). System: glibc malloc serves tract's per-op tensors.",
+    "",
+    "| memory | p50 (ms) | p99 | p99.9 | max | jitter σ | p99 − p50 | CPU ms/frame | peak RSS (MiB) |",
+    "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+]
+for name, r in (("fixed (default)", fx), ("system allocator", sy)):
+    lines.append(f"| {name} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} | {r['p999_ms']:.2f} | {r['max_ms']:.2f} | {r['jitter_std_ms']:.2f} | {r['jitter_p99_minus_p50_ms']:.2f} | {r['cpu_ms_per_frame']:.1f} | {r['peak_rss_mib']:.0f} |")
 lines += [
     "",
     f"## Side by side with ONNX Runtime {ort['onnxruntime']} (CPU provider, same graphs, same frames, same invocation)",

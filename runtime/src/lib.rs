@@ -5,6 +5,11 @@
 //! ONNX graphs with tract. See `design.md` §3–§5 for the data flow, the model contract,
 //! units and the pose convention.
 //!
+//! By default an engine reserves fixed memory at init (design §8): the binary installs
+//! [`memory::FixedMemory`] as its global allocator
+//! (`#[global_allocator] static A: FixedMemory = FixedMemory::system();`), or sets
+//! `EngineConfig::memory_budget_bytes = None` to keep the system allocator on the frame path.
+//!
 //! ```no_run
 //! use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth};
 //!

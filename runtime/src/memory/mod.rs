@@ -30,8 +30,8 @@ pub use pool::FixedMemory;
 
 use pool::POOL;
 
-/// Budget the engine reserves unless told otherwise: the shipped model's warm-up uses
-/// about a fifth of it (README, "Fixed memory").
+/// Budget the engine reserves unless told otherwise: the shipped model's warm-up carves
+/// 15.3 MiB of it (README, "Fixed memory"), leaving room for a second engine or a rebuild.
 pub const DEFAULT_BUDGET_BYTES: usize = 64 << 20;
 
 /// The pool's footprint.
