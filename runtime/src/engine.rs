@@ -173,28 +173,27 @@ impl Engine {
     ///
     /// # Errors
     /// [`EngineError::Model`] naming what is wrong with a model (unreadable, corrupt,
-    /// breaking the contract, or the two graphs disagreeing); [`EngineError::Spawn`].
+    /// breaking the contract, or the two graphs disagreeing); [`EngineError::Spawn`];
+    /// [`EngineError::FixedMemory`] (allocator not installed, arena smaller than asked, no
+    /// memory) and [`EngineError::FixedMemoryExhausted`] (the warm-up did not fit the budget).
     pub fn new(config: EngineConfig) -> Result<Self, EngineError> {
         let fixed_memory = config.memory_budget_bytes.is_some();
-        let (depth_graph, pose_graph, depth, pose) = (|| {
-            let depth_graph = LoadedGraph::load(GraphKind::Depth, &config.depth_model)?;
-            let pose_graph = LoadedGraph::load(GraphKind::Pose, &config.pose_model)?;
-            depth_graph.metadata.check_pair(&pose_graph.metadata)?;
-            if pose_graph.pruned_optional_output {
-                log::info!("pose graph: 'mask' output pruned (training-only)");
-            }
-            let depth_runner = GraphRunner::new(GraphKind::Depth, &depth_graph)?;
-            let pose_runner = GraphRunner::new(GraphKind::Pose, &pose_graph)?;
-            // Reserved before the workers start, so that what they allocate from their first
-            // instruction in a fixed scope comes from the arena, whatever the timing.
-            if let Some(budget) = config.memory_budget_bytes {
-                memory::reserve(budget)?;
-            }
-            let [depth_core, pose_core] = if config.pin_workers { worker_cores() } else { [None, None] };
-            let depth = Worker::spawn(GraphKind::Depth, depth_core, fixed_memory, Box::new(GraphJob(depth_runner)))?;
-            let pose = Worker::spawn(GraphKind::Pose, pose_core, fixed_memory, Box::new(GraphJob(pose_runner)))?;
-            Ok::<_, EngineError>((depth_graph, pose_graph, depth, pose))
-        })()?;
+        let depth_graph = LoadedGraph::load(GraphKind::Depth, &config.depth_model)?;
+        let pose_graph = LoadedGraph::load(GraphKind::Pose, &config.pose_model)?;
+        depth_graph.metadata.check_pair(&pose_graph.metadata)?;
+        if pose_graph.pruned_optional_output {
+            log::info!("pose graph: 'mask' output pruned (training-only)");
+        }
+        let depth_runner = GraphRunner::new(GraphKind::Depth, &depth_graph)?;
+        let pose_runner = GraphRunner::new(GraphKind::Pose, &pose_graph)?;
+        // Reserved before the workers start, so that what they allocate from their first
+        // instruction in a fixed scope comes from the arena, whatever the timing.
+        if let Some(budget) = config.memory_budget_bytes {
+            memory::reserve(budget)?;
+        }
+        let [depth_core, pose_core] = if config.pin_workers { worker_cores() } else { [None, None] };
+        let depth = Worker::spawn(GraphKind::Depth, depth_core, fixed_memory, Box::new(GraphJob(depth_runner)))?;
+        let pose = Worker::spawn(GraphKind::Pose, pose_core, fixed_memory, Box::new(GraphJob(pose_runner)))?;
         let (pw, ph) = pose_graph.metadata.pose_size;
         let pose_len = 3 * pw as usize * ph as usize;
         let metadata = depth_graph.metadata;

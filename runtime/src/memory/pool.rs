@@ -134,8 +134,8 @@ fn lane() -> usize {
     LANE.try_with(Cell::get).unwrap_or(0)
 }
 
-fn bypassed() -> bool {
-    !FIXED.try_with(Cell::get).unwrap_or(false)
+fn in_fixed_scope() -> bool {
+    FIXED.try_with(Cell::get).unwrap_or(false)
 }
 
 const PAGE: usize = 4096;
@@ -224,7 +224,7 @@ impl Pool {
     /// A block for `layout` from the pool, or null when the pool is not reserved, this is
     /// not a frame-path thread, or the arena is full (then counted as an overflow).
     fn take(&self, layout: Layout) -> *mut u8 {
-        if self.base.load(Ordering::Acquire) == 0 || bypassed() {
+        if self.base.load(Ordering::Acquire) == 0 || !in_fixed_scope() {
             return ptr::null_mut();
         }
         let Some(class) = class_of(layout.size(), layout.align()) else {
@@ -333,7 +333,7 @@ unsafe impl<A: GlobalAlloc> GlobalAlloc for FixedMemory<A> {
         if in_pool && class_of(layout.size(), layout.align()) == class_of(new_size, layout.align()) {
             return p; // the block already holds the new size
         }
-        if !in_pool && (POOL.base.load(Ordering::Acquire) == 0 || bypassed()) {
+        if !in_pool && (POOL.base.load(Ordering::Acquire) == 0 || !in_fixed_scope()) {
             // SAFETY: an upstream block and the pool is not serving: forwarded unchanged.
             return unsafe { self.upstream.realloc(p, layout, new_size) };
         }
