@@ -1,13 +1,13 @@
 //! `dfn_engine_*`: the engine handle.
 
 use std::ffi::{c_char, CStr};
-use std::fmt::Write as _;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use dfinenet_runtime::{
     DepthOut, DepthPixels, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth,
 };
 
+use crate::message::{copy_message, set_message};
 use crate::status::*;
 use crate::types::*;
 
@@ -19,42 +19,6 @@ pub struct dfn_engine {
     poisoned: bool,
     #[cfg(test)]
     panic_on_next_call: bool,
-}
-
-/// Writes as much of `args` as fits (error text is truncated, never allocated).
-fn set_message(dst: &mut heapless::String<{ DFN_ERROR_MAX_LEN - 1 }>, args: std::fmt::Arguments<'_>) {
-    struct Truncating<'a>(&'a mut heapless::String<{ DFN_ERROR_MAX_LEN - 1 }>);
-    impl std::fmt::Write for Truncating<'_> {
-        fn write_str(&mut self, s: &str) -> std::fmt::Result {
-            for c in s.chars() {
-                if self.0.push(c).is_err() {
-                    break;
-                }
-            }
-            Ok(())
-        }
-    }
-    dst.clear();
-    let _ = Truncating(dst).write_fmt(args);
-}
-
-/// Copies `msg` NUL-terminated into `buf` (truncated to fit); nothing when `buf` is NULL.
-///
-/// # Safety
-/// `buf` is NULL or valid for `len` bytes.
-unsafe fn copy_message(msg: &str, buf: *mut c_char, len: usize) {
-    if buf.is_null() || len == 0 {
-        return;
-    }
-    let mut n = msg.len().min(len - 1);
-    while !msg.is_char_boundary(n) {
-        n -= 1;
-    }
-    // SAFETY: the caller guarantees `len` writable bytes at `buf`; n + 1 ≤ len.
-    unsafe {
-        std::ptr::copy_nonoverlapping(msg.as_ptr(), buf.cast::<u8>(), n);
-        *buf.add(n) = 0;
-    }
 }
 
 /// Runs `body` on the handle behind `engine`, catching panics (which poison the handle).
@@ -390,7 +354,7 @@ pub unsafe extern "C" fn dfn_engine_process(
                 (!out.sensor_res.is_null()).then(|| std::slice::from_raw_parts_mut(out.sensor_res, out.sensor_res_len));
             match h.engine.process(&view, &mut DepthOut { model_res, sensor_res }) {
                 Ok(r) => {
-                    result.write((&r).into());
+                    result.write(c_frame_result(&r));
                     DFN_STATUS_OK
                 }
                 Err(e) => {
@@ -518,15 +482,5 @@ mod tests {
             assert!(CStr::from_ptr(buf.as_ptr()).to_str().unwrap().contains("panic"));
             dfn_engine_free(engine);
         }
-    }
-
-    #[test]
-    fn messages_are_truncated_at_char_boundaries() {
-        let mut s = heapless::String::<{ DFN_ERROR_MAX_LEN - 1 }>::new();
-        set_message(&mut s, format_args!("{}", "é".repeat(600)));
-        assert_eq!(s.len(), DFN_ERROR_MAX_LEN - 2); // 255 two-byte chars
-        let mut buf = [1 as c_char; 4];
-        unsafe { copy_message("aé", buf.as_mut_ptr(), 3) };
-        assert_eq!(buf[..2], [b'a' as c_char, 0]);
     }
 }

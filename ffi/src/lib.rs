@@ -9,11 +9,14 @@
 #![deny(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
 
+mod client;
 mod engine;
 mod memory;
+mod message;
 mod status;
 mod types;
 
+pub use client::*;
 pub use engine::*;
 pub use memory::*;
 pub use status::*;

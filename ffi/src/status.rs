@@ -10,6 +10,8 @@ pub type dfn_status = i32;
 
 /// Success.
 pub const DFN_STATUS_OK: dfn_status = 0;
+/// Non-error: nothing arrived within the timeout (`dfn_client_wait_result`).
+pub const DFN_STATUS_TIMEOUT: dfn_status = 1;
 /// A required pointer argument was NULL.
 pub const DFN_STATUS_NULL_ARGUMENT: dfn_status = -1;
 /// An argument is out of range (unknown depth format, bad flag, …).
@@ -52,13 +54,22 @@ pub const DFN_STATUS_FIXED_MEMORY: dfn_status = -32;
 /// The fixed-memory arena could not hold a frame (or the warm-up): the frame was dropped,
 /// the engine keeps working; raise `memory_budget_bytes`.
 pub const DFN_STATUS_OUT_OF_FIXED_MEMORY: dfn_status = -33;
+/// No `dfinenet-service` of that name is running, or it has no room for another client.
+pub const DFN_STATUS_SERVICE_UNAVAILABLE: dfn_status = -40;
+/// iceoryx2 refused a loan, send or receive (details in the log and in last_error).
+pub const DFN_STATUS_TRANSPORT: dfn_status = -41;
+/// A frame sample's header is malformed: protocol version, pixel or depth format, or a
+/// layout that does not fit the sample.
+pub const DFN_STATUS_PROTOCOL: dfn_status = -42;
+/// A call out of order: publish without a loaned slot, a second loan, read without a result.
+pub const DFN_STATUS_CALL_ORDER: dfn_status = -43;
 /// A Rust panic was caught; the handle is poisoned.
 pub const DFN_STATUS_PANIC: dfn_status = -90;
 /// An earlier panic poisoned this handle; free it and build a new one.
 pub const DFN_STATUS_POISONED: dfn_status = -91;
 
 /// Maps an engine error to its status code.
-pub(crate) fn status_of(e: &EngineError) -> dfn_status {
+pub fn status_of(e: &EngineError) -> dfn_status {
     match e {
         EngineError::Model(ModelError::Io { .. }) => DFN_STATUS_MODEL_IO,
         EngineError::Model(ModelError::Contract { .. } | ModelError::Mismatch { .. }) => DFN_STATUS_MODEL_CONTRACT,
@@ -95,6 +106,7 @@ pub(crate) fn status_of(e: &EngineError) -> dfn_status {
 pub extern "C" fn dfn_status_str(status: dfn_status) -> *const c_char {
     let s: &'static std::ffi::CStr = match status {
         DFN_STATUS_OK => c"ok",
+        DFN_STATUS_TIMEOUT => c"nothing arrived within the timeout",
         DFN_STATUS_NULL_ARGUMENT => c"a required pointer argument was NULL",
         DFN_STATUS_INVALID_ARGUMENT => c"an argument is out of range",
         DFN_STATUS_BUFFER_TOO_SMALL => c"a caller buffer is too small",
@@ -115,6 +127,10 @@ pub extern "C" fn dfn_status_str(status: dfn_status) -> *const c_char {
         DFN_STATUS_THREAD => c"a worker thread could not be started",
         DFN_STATUS_FIXED_MEMORY => c"fixed memory could not be reserved",
         DFN_STATUS_OUT_OF_FIXED_MEMORY => c"the fixed-memory arena is full; raise memory_budget_bytes",
+        DFN_STATUS_SERVICE_UNAVAILABLE => c"dfinenet-service is not running or has no room for another client",
+        DFN_STATUS_TRANSPORT => c"iceoryx2 refused a loan, send or receive",
+        DFN_STATUS_PROTOCOL => c"malformed frame header: version, format or layout",
+        DFN_STATUS_CALL_ORDER => c"call out of order: publish without a loan, a second loan, or no result held",
         DFN_STATUS_PANIC => c"a Rust panic was caught; the handle is poisoned",
         DFN_STATUS_POISONED => c"the handle is poisoned by an earlier panic",
         _ => c"unknown status",

@@ -11,10 +11,8 @@ pub const DFN_ABI_VERSION: u32 = 2;
 /// Bytes `dfn_engine_last_error` may need, terminating NUL included.
 pub const DFN_ERROR_MAX_LEN: usize = 512;
 
-/// Depth samples are `uint16_t`, `depth_m = raw / depth_scale` (TUM 5000, KITTI 256); 0 = missing.
-pub const DFN_DEPTH_U16: u32 = 1;
-/// Depth samples are `float` metres; 0, NaN, ±inf and negative values are missing.
-pub const DFN_DEPTH_F32: u32 = 2;
+// Depth formats are shared with frame samples in shared memory.
+pub use dfinenet_transport::protocol::{DFN_DEPTH_F32, DFN_DEPTH_U16};
 
 /// No previous frame (first frame, after reset or drop): relative pose is identity.
 pub const DFN_FLAG_NO_PREVIOUS_FRAME: u32 = 1;
@@ -59,8 +57,10 @@ pub struct dfn_config {
     pub reserved: [u8; 6],
 }
 
-/// Default `dfn_config.memory_budget_bytes` (64 MiB).
-pub const DFN_DEFAULT_MEMORY_BUDGET: u64 = dfinenet_runtime::memory::DEFAULT_BUDGET_BYTES as u64;
+/// Default `dfn_config.memory_budget_bytes` (64 MiB). A literal, because cbindgen silently
+/// drops constants it cannot evaluate; the assertion below keeps it equal to the runtime's.
+pub const DFN_DEFAULT_MEMORY_BUDGET: u64 = 67_108_864;
+const _: () = assert!(DFN_DEFAULT_MEMORY_BUDGET == dfinenet_runtime::memory::DEFAULT_BUDGET_BYTES as u64);
 
 /// The fixed-memory pool's footprint (one pool per process, shared by every engine).
 #[repr(C)]
@@ -145,104 +145,45 @@ pub struct dfn_depth_out {
     pub sensor_res_len: usize,
 }
 
-/// A rigid transform in three forms.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct dfn_pose {
-    /// 4×4 homogeneous matrix, row-major: `m[row*4 + col]`.
-    pub matrix_row_major: [f64; 16],
-    /// Translation, metres.
-    pub translation_m: [f64; 3],
-    /// Rotation as a unit quaternion `[qx, qy, qz, qw]` (scalar LAST, as TUM), `qw ≥ 0`.
-    pub quaternion_xyzw: [f64; 4],
-}
+// The result structs are shared with the shared-memory protocol (a result sample carries a
+// dfn_frame_result), so they are defined once, in dfinenet-transport, and re-exported here.
+pub use dfinenet_transport::protocol::{dfn_frame_result, dfn_pose, dfn_timings};
 
-impl From<&Isometry3<f64>> for dfn_pose {
-    fn from(p: &Isometry3<f64>) -> Self {
-        let t = p.translation.vector;
-        Self { matrix_row_major: to_row_major(p), translation_m: [t.x, t.y, t.z], quaternion_xyzw: quaternion_xyzw(p) }
-    }
-}
-
-/// Stage wall times of one frame, µs (saturating).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct dfn_timings {
-    /// Checks, resampling, normalisation.
-    pub preprocess_us: u32,
-    /// Depth graph run.
-    pub depth_graph_us: u32,
-    /// Pose graph run (0 without a previous frame).
-    pub pose_graph_us: u32,
-    /// Depth copy/resampling and pose chaining.
-    pub postprocess_us: u32,
-    /// The whole call.
-    pub total_us: u32,
+/// `T` in the C ABI's three forms.
+pub fn c_pose(p: &Isometry3<f64>) -> dfn_pose {
+    let t = p.translation.vector;
+    dfn_pose { matrix_row_major: to_row_major(p), translation_m: [t.x, t.y, t.z], quaternion_xyzw: quaternion_xyzw(p) }
 }
 
 fn micros(d: std::time::Duration) -> u32 {
     u32::try_from(d.as_micros()).unwrap_or(u32::MAX)
 }
 
-impl From<&StageTimings> for dfn_timings {
-    fn from(t: &StageTimings) -> Self {
-        Self {
-            preprocess_us: micros(t.preprocess),
-            depth_graph_us: micros(t.depth_graph),
-            pose_graph_us: micros(t.pose_graph),
-            postprocess_us: micros(t.postprocess),
-            total_us: micros(t.total),
-        }
+/// Stage timings in µs (saturating).
+pub fn c_timings(t: &StageTimings) -> dfn_timings {
+    dfn_timings {
+        preprocess_us: micros(t.preprocess),
+        depth_graph_us: micros(t.depth_graph),
+        pose_graph_us: micros(t.pose_graph),
+        postprocess_us: micros(t.postprocess),
+        total_us: micros(t.total),
     }
 }
 
-/// What `dfn_engine_process` returns besides depth.
-///
-/// Pose convention: `prev_from_current` = T_prev←cur maps points from the current camera
-/// frame into the previous one; `world_from_current` = T_world←cur, chained as
-/// T_w←k = T_w←(k−1)·T_(k−1)←k; camera frame x right, y down, z forward.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct dfn_frame_result {
-    /// Frames accepted since creation or reset, this one included.
-    pub seq: u64,
-    /// The frame's timestamp, µs.
-    pub timestamp_us: u64,
-    /// T_prev←cur.
-    pub prev_from_current: dfn_pose,
-    /// T_world←cur.
-    pub world_from_current: dfn_pose,
-    /// The pose graph's raw `[tx, ty, tz, rx, ry, rz]` (m, rad); zeros without a previous frame.
-    pub pose_vec6: [f32; 6],
-    /// `DFN_FLAG_*` bits.
-    pub flags: u32,
-    /// Valid depth samples in the input.
-    pub valid_depth_px: u32,
-    /// Input samples rejected as NaN, ±inf or negative.
-    pub rejected_depth_px: u32,
-    /// Non-zero pixels of the sparse input at model resolution.
-    pub model_valid_depth_px: u32,
-    /// Stage timings.
-    pub timings: dfn_timings,
-    /// Zero; makes the padding explicit so that every byte of the struct is defined.
-    pub reserved: u32,
-}
-
-impl From<&FrameResult> for dfn_frame_result {
-    fn from(r: &FrameResult) -> Self {
-        Self {
-            seq: r.seq,
-            timestamp_us: r.timestamp_us,
-            prev_from_current: (&r.prev_from_current).into(),
-            world_from_current: (&r.world_from_current).into(),
-            pose_vec6: r.pose_vec6,
-            flags: r.flags.0,
-            valid_depth_px: r.valid_depth_px,
-            rejected_depth_px: r.rejected_depth_px,
-            model_valid_depth_px: r.model_valid_depth_px,
-            timings: (&r.timings).into(),
-            reserved: 0,
-        }
+/// An engine result as the C ABI (and a result sample) carries it.
+pub fn c_frame_result(r: &FrameResult) -> dfn_frame_result {
+    dfn_frame_result {
+        seq: r.seq,
+        timestamp_us: r.timestamp_us,
+        prev_from_current: c_pose(&r.prev_from_current),
+        world_from_current: c_pose(&r.world_from_current),
+        pose_vec6: r.pose_vec6,
+        flags: r.flags.0,
+        valid_depth_px: r.valid_depth_px,
+        rejected_depth_px: r.rejected_depth_px,
+        model_valid_depth_px: r.model_valid_depth_px,
+        timings: c_timings(&r.timings),
+        reserved: 0,
     }
 }
 

@@ -318,6 +318,14 @@ impl Engine {
         self.has_previous = false;
     }
 
+    /// Another camera stream follows (a second client, a restarted camera): the previous frame
+    /// and its timestamp are forgotten — no pose across the switch, and the new stream's
+    /// clock may start anywhere — while the trajectory and `seq` go on.
+    pub fn begin_new_stream(&mut self) {
+        self.has_previous = false;
+        self.last_timestamp_us = None;
+    }
+
     /// Starts over: previous frame and timestamps forgotten, trajectory back to its seed.
     pub fn reset(&mut self) {
         self.has_previous = false;

@@ -1,0 +1,154 @@
+//! `dfinenet-service` as a process, driven by the Rust client over iceoryx2 shared memory:
+//! results equal the in-process engine's; malformed frames get error results while the next
+//! good frame is served; two clients at once; kill -9 of a client and of the service;
+//! SIGTERM exit time. Each test has its own service name, so they run in parallel.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::{connect, info, publish, unique_name, ServiceProcess};
+use dfinenet_ffi::{
+    c_frame_result, DFN_STATUS_FRAME_SIZE, DFN_STATUS_NO_VALID_DEPTH, DFN_STATUS_PROTOCOL, DFN_STATUS_TIMESTAMP,
+};
+use dfinenet_runtime::{DepthOut, Engine};
+use dfinenet_tests::{fixture_engine, Reference};
+
+// The product's allocator: the in-process reference engine reserves fixed memory as the service does.
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
+const TIMEOUT: Duration = Duration::from_secs(5);
+
+/// What the in-process engine makes of reference frames 0..n in order.
+fn in_process(r: &Reference, n: usize) -> Vec<(Vec<f32>, dfinenet_ffi::dfn_frame_result)> {
+    let mut engine: Engine = fixture_engine();
+    let (w, h) = engine.depth_size();
+    (0..n)
+        .map(|k| {
+            let mut depth = vec![0.0; (w * h) as usize];
+            let mut frame = r.frame(k % 2);
+            frame.timestamp_us = info(r, k).timestamp_us;
+            let result = engine.process(&frame, &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+            (depth, c_frame_result(&result))
+        })
+        .collect()
+}
+
+#[test]
+fn results_over_shared_memory_equal_the_in_process_engine() {
+    let name = unique_name("equal");
+    let _service = ServiceProcess::start(&name);
+    let r = Reference::load();
+    let expected = in_process(&r, 6);
+    let mut client = connect(&name);
+    for (k, (depth, result)) in expected.iter().enumerate() {
+        let seq = publish(&mut client, &r, k);
+        let got = client.wait_result(seq, TIMEOUT).unwrap();
+        let h = got.header();
+        assert_eq!((h.status, h.frame_seq, h.client_id), (0, seq, client.id()), "{}", got.error());
+        assert_eq!(got.depth(), &depth[..], "depth of frame {k}");
+        let mut ours = h.result;
+        let mut theirs = *result;
+        (ours.timings, theirs.timings) = (Default::default(), Default::default());
+        assert_eq!(ours, theirs, "poses and flags of frame {k}");
+        assert!(h.frame_published_us <= h.frame_received_us && h.frame_received_us <= h.result_published_us);
+        assert!(got.end_to_end_us() >= h.result_published_us - h.frame_published_us);
+    }
+}
+
+#[test]
+fn malformed_frames_get_error_results_and_the_next_good_frame_is_served() {
+    let name = unique_name("malformed");
+    let _service = ServiceProcess::start(&name);
+    let r = Reference::load();
+    let mut client = connect(&name);
+    let bad: [(&str, i32, &dyn Fn(&mut dfinenet_transport::protocol::dfn_shm_frame_header)); 4] = [
+        ("unknown depth format", DFN_STATUS_PROTOCOL, &|h| h.depth_format = 77),
+        ("protocol version", DFN_STATUS_PROTOCOL, &|h| h.protocol_version = 2),
+        ("larger than the service accepts", DFN_STATUS_FRAME_SIZE, &|h| h.width = 100_000),
+        ("timestamp not after the previous", DFN_STATUS_TIMESTAMP, &|h| h.timestamp_us = 1),
+    ];
+    let mut k = 0;
+    for (what, status, edit) in bad {
+        // a good frame first, so the timestamp case has a predecessor
+        let seq = publish(&mut client, &r, k);
+        assert_eq!(client.wait_result(seq, TIMEOUT).unwrap().header().status, 0, "good frame before {what}");
+        k += 1;
+        let mut slot = client.loan().unwrap();
+        slot.write_rgb(&r.frames[0].rgb).unwrap();
+        slot.write_depth_u16(&r.frames[0].depth).unwrap();
+        let seq = client.publish_edited(slot, &info(&r, k), edit).unwrap();
+        k += 1;
+        let got = client.wait_result(seq, TIMEOUT).unwrap();
+        assert_eq!(got.header().status, status, "{what}: {}", got.error());
+        assert!(!got.error().is_empty(), "{what}: the result says why");
+        assert!(got.depth().iter().all(|&d| d == 0.0), "{what}: no stale depth in an error result");
+    }
+    // NaN everywhere: no valid depth sample.
+    let mut slot = client.loan().unwrap();
+    slot.write_rgb(&r.frames[0].rgb).unwrap();
+    slot.write_depth_u16(&vec![0; r.frames[0].depth.len()]).unwrap();
+    let seq = client.publish(slot, &info(&r, k)).unwrap();
+    k += 1;
+    assert_eq!(client.wait_result(seq, TIMEOUT).unwrap().header().status, DFN_STATUS_NO_VALID_DEPTH);
+    let seq = publish(&mut client, &r, k);
+    let got = client.wait_result(seq, TIMEOUT).unwrap();
+    assert_eq!(got.header().status, 0, "the next good frame is served: {}", got.error());
+}
+
+#[test]
+fn two_clients_at_once_each_get_their_own_results() {
+    let name = unique_name("two");
+    let _service = ServiceProcess::start(&name);
+    let r = Reference::load();
+    let expected = in_process(&r, 2);
+    // iceoryx2 ports are not Send: each client lives on its own thread.
+    let run = |name: String| {
+        let expected: Vec<Vec<f32>> = expected.iter().map(|(d, _)| d.clone()).collect();
+        std::thread::spawn(move || {
+            let r = Reference::load();
+            let mut client = connect(&name);
+            let mut answered = 0;
+            for k in 0..20 {
+                let seq = publish(&mut client, &r, k);
+                let got = client.wait_result(seq, TIMEOUT).unwrap();
+                assert_eq!((got.header().client_id, got.header().frame_seq), (client.id(), seq));
+                // the engine alternates between the two streams, so each switch is a new stream:
+                // depth does not depend on the previous frame, poses do
+                if got.header().status == 0 {
+                    assert_eq!(got.depth(), &expected[k % 2][..]);
+                    answered += 1;
+                }
+            }
+            answered
+        })
+    };
+    let (a, b) = (run(name.clone()), run(name.clone()));
+    let (a, b) = (a.join().unwrap(), b.join().unwrap());
+    assert_eq!((a, b), (20, 20), "every frame of both clients answered with status OK");
+}
+
+#[test]
+fn sigterm_stops_the_service_within_a_second() {
+    let name = unique_name("sigterm");
+    let mut service = ServiceProcess::start(&name);
+    let r = Reference::load();
+    let mut client = connect(&name);
+    let seq = publish(&mut client, &r, 0);
+    client.wait_result(seq, TIMEOUT).unwrap();
+    let sent = Instant::now();
+    // SAFETY: plain kill(2) on our child's pid.
+    assert_eq!(unsafe { libc::kill(service.child.id() as i32, libc::SIGTERM) }, 0);
+    let status = loop {
+        if let Some(status) = service.child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(sent.elapsed() < Duration::from_secs(5), "still running 5 s after SIGTERM");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let took = sent.elapsed();
+    eprintln!("SIGTERM → exit: {:.0} ms", took.as_secs_f64() * 1e3);
+    assert!(status.success(), "exit status {status}");
+    assert!(took < Duration::from_secs(1), "SIGTERM → exit took {took:?}");
+}

@@ -1,0 +1,21 @@
+//! # dfinenet-transport — DFineNet-RT over iceoryx2 shared memory
+//!
+//! The pieces that `dfinenet-service` and its clients share (design §3):
+//! - [`protocol`]: the `#[repr(C)]` headers of frame and result samples and the frame layout;
+//! - [`services`]: service names and the QoS both ends open them with;
+//! - [`client`]: the client a flight stack links — loan a frame slot in shared memory, let the
+//!   camera write into it in place, publish, wait for the result with a timeout, read it;
+//! - [`clock`]: the monotonic clock both processes stamp latency with.
+//!
+//! No engine here (no tract): a process that only talks to the service links iceoryx2 and
+//! this crate. All peers must be built with the same iceoryx2 version (pinned in the workspace).
+#![deny(missing_docs)]
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
+
+pub mod client;
+pub mod clock;
+pub mod protocol;
+pub mod services;
+
+pub use client::{Client, ClientConfig, ClientError, FrameInfo, FrameSlot, ResultSample};
+pub use iceoryx2;
