@@ -61,6 +61,26 @@
 #define DFN_DEPTH_F32 2
 
 /**
+ * Version of the shared-memory layout (`dfn_shm_frame_header`, `dfn_shm_result_header`).
+ */
+#define DFN_SHM_PROTOCOL_VERSION 1
+
+/**
+ * `dfn_shm_frame_header.rgb_format`: interleaved 8-bit R, G, B.
+ */
+#define DFN_RGB8 1
+
+/**
+ * Alignment of a frame payload and of the depth plane inside it, bytes.
+ */
+#define DFN_SHM_PAYLOAD_ALIGNMENT 64
+
+/**
+ * Bytes of `dfn_shm_result_header.error` (NUL-terminated).
+ */
+#define DFN_SHM_ERROR_LEN 256
+
+/**
  * No previous frame (first frame, after reset or drop): relative pose is identity.
  */
 #define DFN_FLAG_NO_PREVIOUS_FRAME 1
@@ -81,6 +101,19 @@
 #define DFN_FLAG_NO_VALID_DEPTH 8
 
 /**
+ * Default `dfn_config.memory_budget_bytes` (64 MiB). A literal, because cbindgen silently
+ * drops constants it cannot evaluate; the assertion below keeps it equal to the runtime's.
+ */
+#define DFN_DEFAULT_MEMORY_BUDGET 67108864
+
+/**
+ * Opaque connection to `dfinenet-service`. Create with `dfn_client_new`, destroy with
+ * `dfn_client_free`. Use a handle from the thread that created it only (iceoryx2 ports are
+ * bound to their thread).
+ */
+typedef struct dfn_client dfn_client;
+
+/**
  * Opaque engine handle. Create with `dfn_engine_new`, destroy with `dfn_engine_free`.
  * One thread at a time may call functions on a handle.
  */
@@ -90,6 +123,297 @@ typedef struct dfn_engine dfn_engine;
  * Result of every fallible call: 0 OK, < 0 error, > 0 non-error outcome.
  */
 typedef int32_t dfn_status;
+
+/**
+ * How to connect. Fill with `dfn_client_config_init`, then set the frame geometry.
+ */
+typedef struct dfn_client_config {
+  /**
+   * `sizeof(dfn_client_config)`, set by `dfn_client_config_init`.
+   */
+  uint32_t struct_size;
+  /**
+   * `DFN_ABI_VERSION`, set by `dfn_client_config_init`.
+   */
+  uint32_t abi_version;
+  /**
+   * The service name `dfinenet-service` runs under (NUL-terminated; default "dfinenet/default").
+   */
+  const char *service_name;
+  /**
+   * Frame width, pixels.
+   */
+  uint32_t width;
+  /**
+   * Frame height, pixels.
+   */
+  uint32_t height;
+  /**
+   * `DFN_DEPTH_U16` or `DFN_DEPTH_F32`.
+   */
+  uint32_t depth_format;
+  /**
+   * Zero.
+   */
+  uint32_t reserved;
+} dfn_client_config;
+
+/**
+ * A frame slot in shared memory, loaned by `dfn_client_loan_frame`: write the RGB rows and
+ * the depth rows in place, then `dfn_client_publish`. Valid until publish or `dfn_client_free`.
+ */
+typedef struct dfn_frame_slot {
+  /**
+   * Interleaved RGB8, `rgb_stride_bytes` between rows.
+   */
+  uint8_t *rgb;
+  /**
+   * Bytes writable at `rgb`.
+   */
+  size_t rgb_len;
+  /**
+   * Distance between row starts, bytes.
+   */
+  size_t rgb_stride_bytes;
+  /**
+   * Depth samples (`uint16_t*` or `float*` per `depth_format`), aligned for their type.
+   */
+  void *depth;
+  /**
+   * Samples (not bytes) writable at `depth`.
+   */
+  size_t depth_len;
+  /**
+   * Distance between row starts, samples.
+   */
+  size_t depth_stride_px;
+  /**
+   * Frame width, pixels.
+   */
+  uint32_t width;
+  /**
+   * Frame height, pixels.
+   */
+  uint32_t height;
+  /**
+   * `DFN_DEPTH_U16` or `DFN_DEPTH_F32`.
+   */
+  uint32_t depth_format;
+  /**
+   * Zero.
+   */
+  uint32_t reserved;
+} dfn_frame_slot;
+
+/**
+ * Per-frame facts that are not pixels.
+ */
+typedef struct dfn_client_frame_info {
+  /**
+   * Capture time, µs on the camera's monotonic clock; must increase.
+   */
+  uint64_t timestamp_us;
+  /**
+   * Focal length x, pixels of this image.
+   */
+  double fx_px;
+  /**
+   * Focal length y, pixels.
+   */
+  double fy_px;
+  /**
+   * Principal point x, pixels.
+   */
+  double cx_px;
+  /**
+   * Principal point y, pixels.
+   */
+  double cy_px;
+  /**
+   * u16 raw units per metre (`DFN_DEPTH_U16` only).
+   */
+  float depth_scale;
+  /**
+   * Zero.
+   */
+  uint32_t reserved;
+} dfn_client_frame_info;
+
+/**
+ * A rigid transform in three forms.
+ */
+typedef struct dfn_pose {
+  /**
+   * 4×4 homogeneous matrix, row-major: `m[row*4 + col]`.
+   */
+  double matrix_row_major[16];
+  /**
+   * Translation, metres.
+   */
+  double translation_m[3];
+  /**
+   * Rotation as a unit quaternion `[qx, qy, qz, qw]` (scalar LAST, as TUM), `qw ≥ 0`.
+   */
+  double quaternion_xyzw[4];
+} dfn_pose;
+
+/**
+ * Stage wall times of one frame, µs (saturating).
+ */
+typedef struct dfn_timings {
+  /**
+   * Checks, resampling, normalisation.
+   */
+  uint32_t preprocess_us;
+  /**
+   * Depth graph run.
+   */
+  uint32_t depth_graph_us;
+  /**
+   * Pose graph run (0 without a previous frame).
+   */
+  uint32_t pose_graph_us;
+  /**
+   * Depth copy/resampling and pose chaining.
+   */
+  uint32_t postprocess_us;
+  /**
+   * The whole call.
+   */
+  uint32_t total_us;
+} dfn_timings;
+
+/**
+ * What `dfn_engine_process` returns besides depth (and what a result sample carries).
+ *
+ * Pose convention: `prev_from_current` = T_prev←cur maps points from the current camera
+ * frame into the previous one; `world_from_current` = T_world←cur, chained as
+ * T_w←k = T_w←(k−1)·T_(k−1)←k; camera frame x right, y down, z forward.
+ */
+typedef struct dfn_frame_result {
+  /**
+   * Frames accepted since creation or reset, this one included.
+   */
+  uint64_t seq;
+  /**
+   * The frame's timestamp, µs.
+   */
+  uint64_t timestamp_us;
+  /**
+   * T_prev←cur.
+   */
+  struct dfn_pose prev_from_current;
+  /**
+   * T_world←cur.
+   */
+  struct dfn_pose world_from_current;
+  /**
+   * The pose graph's raw `[tx, ty, tz, rx, ry, rz]` (m, rad); zeros without a previous frame.
+   */
+  float pose_vec6[6];
+  /**
+   * `DFN_FLAG_*` bits.
+   */
+  uint32_t flags;
+  /**
+   * Valid depth samples in the input.
+   */
+  uint32_t valid_depth_px;
+  /**
+   * Input samples rejected as NaN, ±inf or negative.
+   */
+  uint32_t rejected_depth_px;
+  /**
+   * Non-zero pixels of the sparse input at model resolution.
+   */
+  uint32_t model_valid_depth_px;
+  /**
+   * Stage timings.
+   */
+  struct dfn_timings timings;
+  /**
+   * Zero; makes the padding explicit so that every byte of the struct is defined.
+   */
+  uint32_t reserved;
+} dfn_frame_result;
+
+/**
+ * Header of a result sample, written by the service; the payload holds
+ * `depth_width·depth_height` floats of depth in metres (all zero when `status` ≠ 0).
+ */
+typedef struct dfn_shm_result_header {
+  /**
+   * `DFN_SHM_PROTOCOL_VERSION`.
+   */
+  uint32_t protocol_version;
+  /**
+   * `dfn_status` of this frame: 0 OK, < 0 the reason it was refused (see `error`).
+   */
+  int32_t status;
+  /**
+   * Copied from the frame header.
+   */
+  uint64_t client_id;
+  /**
+   * Copied from the frame header (the client's counter).
+   */
+  uint64_t frame_seq;
+  /**
+   * The frame's capture time, µs (copied).
+   */
+  uint64_t timestamp_us;
+  /**
+   * `CLOCK_MONOTONIC` µs when the client published the frame (copied).
+   */
+  uint64_t frame_published_us;
+  /**
+   * `CLOCK_MONOTONIC` µs when the service took the frame.
+   */
+  uint64_t frame_received_us;
+  /**
+   * `CLOCK_MONOTONIC` µs just before the service published this result.
+   */
+  uint64_t result_published_us;
+  /**
+   * Depth width, pixels (model resolution).
+   */
+  uint32_t depth_width;
+  /**
+   * Depth height, pixels.
+   */
+  uint32_t depth_height;
+  /**
+   * The engine's result (poses, flags, stage timings); `dfn_frame_result::EMPTY`-like on error.
+   */
+  struct dfn_frame_result result;
+  /**
+   * NUL-terminated reason when `status` ≠ 0, empty otherwise.
+   */
+  uint8_t error[DFN_SHM_ERROR_LEN];
+} dfn_shm_result_header;
+
+/**
+ * A result held in shared memory, read in place. Valid until `dfn_client_release_result`,
+ * the next `dfn_client_wait_result` or `dfn_client_free`.
+ */
+typedef struct dfn_client_result {
+  /**
+   * Status (the frame's `dfn_status`), poses, stage timings, clocks, error text.
+   */
+  const struct dfn_shm_result_header *header;
+  /**
+   * Depth in metres at model resolution (`header->depth_width` × `depth_height`), row-major.
+   */
+  const float *depth;
+  /**
+   * Floats at `depth`.
+   */
+  size_t depth_len;
+  /**
+   * µs from the frame's publish to the moment this result was taken (CLOCK_MONOTONIC).
+   */
+  uint64_t end_to_end_us;
+} dfn_client_result;
 
 /**
  * How to build an engine. Fill with `dfn_config_init`, then set the model sources.
@@ -240,104 +564,6 @@ typedef struct dfn_depth_out {
 } dfn_depth_out;
 
 /**
- * A rigid transform in three forms.
- */
-typedef struct dfn_pose {
-  /**
-   * 4×4 homogeneous matrix, row-major: `m[row*4 + col]`.
-   */
-  double matrix_row_major[16];
-  /**
-   * Translation, metres.
-   */
-  double translation_m[3];
-  /**
-   * Rotation as a unit quaternion `[qx, qy, qz, qw]` (scalar LAST, as TUM), `qw ≥ 0`.
-   */
-  double quaternion_xyzw[4];
-} dfn_pose;
-
-/**
- * Stage wall times of one frame, µs (saturating).
- */
-typedef struct dfn_timings {
-  /**
-   * Checks, resampling, normalisation.
-   */
-  uint32_t preprocess_us;
-  /**
-   * Depth graph run.
-   */
-  uint32_t depth_graph_us;
-  /**
-   * Pose graph run (0 without a previous frame).
-   */
-  uint32_t pose_graph_us;
-  /**
-   * Depth copy/resampling and pose chaining.
-   */
-  uint32_t postprocess_us;
-  /**
-   * The whole call.
-   */
-  uint32_t total_us;
-} dfn_timings;
-
-/**
- * What `dfn_engine_process` returns besides depth.
- *
- * Pose convention: `prev_from_current` = T_prev←cur maps points from the current camera
- * frame into the previous one; `world_from_current` = T_world←cur, chained as
- * T_w←k = T_w←(k−1)·T_(k−1)←k; camera frame x right, y down, z forward.
- */
-typedef struct dfn_frame_result {
-  /**
-   * Frames accepted since creation or reset, this one included.
-   */
-  uint64_t seq;
-  /**
-   * The frame's timestamp, µs.
-   */
-  uint64_t timestamp_us;
-  /**
-   * T_prev←cur.
-   */
-  struct dfn_pose prev_from_current;
-  /**
-   * T_world←cur.
-   */
-  struct dfn_pose world_from_current;
-  /**
-   * The pose graph's raw `[tx, ty, tz, rx, ry, rz]` (m, rad); zeros without a previous frame.
-   */
-  float pose_vec6[6];
-  /**
-   * `DFN_FLAG_*` bits.
-   */
-  uint32_t flags;
-  /**
-   * Valid depth samples in the input.
-   */
-  uint32_t valid_depth_px;
-  /**
-   * Input samples rejected as NaN, ±inf or negative.
-   */
-  uint32_t rejected_depth_px;
-  /**
-   * Non-zero pixels of the sparse input at model resolution.
-   */
-  uint32_t model_valid_depth_px;
-  /**
-   * Stage timings.
-   */
-  struct dfn_timings timings;
-  /**
-   * Zero; makes the padding explicit so that every byte of the struct is defined.
-   */
-  uint32_t reserved;
-} dfn_frame_result;
-
-/**
  * The fixed-memory pool's footprint (one pool per process, shared by every engine).
  */
 typedef struct dfn_memory_stats {
@@ -370,9 +596,96 @@ typedef struct dfn_memory_stats {
 } dfn_memory_stats;
 
 /**
+ * Header of a frame sample, written by the client before it publishes.
+ */
+typedef struct dfn_shm_frame_header {
+  /**
+   * `DFN_SHM_PROTOCOL_VERSION`.
+   */
+  uint32_t protocol_version;
+  /**
+   * `DFN_RGB8`.
+   */
+  uint32_t rgb_format;
+  /**
+   * Identifies the publishing client; results carry it back.
+   */
+  uint64_t client_id;
+  /**
+   * The client's frame counter (1-based); results carry it back.
+   */
+  uint64_t seq;
+  /**
+   * Capture time, µs on the camera's monotonic clock; must increase per client.
+   */
+  uint64_t timestamp_us;
+  /**
+   * `CLOCK_MONOTONIC` at publish, µs (end-to-end latency is measured from here).
+   */
+  uint64_t published_us;
+  /**
+   * Image width, pixels (RGB and depth).
+   */
+  uint32_t width;
+  /**
+   * Image height, pixels (RGB and depth).
+   */
+  uint32_t height;
+  /**
+   * Where the RGB rows start in the payload, bytes.
+   */
+  uint64_t rgb_offset_bytes;
+  /**
+   * Distance between RGB row starts, bytes (≥ 3·width).
+   */
+  uint64_t rgb_stride_bytes;
+  /**
+   * Where the depth rows start in the payload, bytes (aligned to the sample type).
+   */
+  uint64_t depth_offset_bytes;
+  /**
+   * Distance between depth row starts, samples (≥ width).
+   */
+  uint64_t depth_stride_px;
+  /**
+   * `DFN_DEPTH_U16` or `DFN_DEPTH_F32`.
+   */
+  uint32_t depth_format;
+  /**
+   * u16 raw units per metre (`DFN_DEPTH_U16` only).
+   */
+  float depth_scale;
+  /**
+   * Focal length x, pixels of this image.
+   */
+  double fx_px;
+  /**
+   * Focal length y, pixels.
+   */
+  double fy_px;
+  /**
+   * Principal point x, pixels.
+   */
+  double cx_px;
+  /**
+   * Principal point y, pixels.
+   */
+  double cy_px;
+  /**
+   * Bytes of the payload the client claims to have written (≤ the sample's length).
+   */
+  uint64_t payload_len_bytes;
+} dfn_shm_frame_header;
+
+/**
  * Success.
  */
 #define DFN_STATUS_OK 0
+
+/**
+ * Non-error: nothing arrived within the timeout (`dfn_client_wait_result`).
+ */
+#define DFN_STATUS_TIMEOUT 1
 
 /**
  * A required pointer argument was NULL.
@@ -477,6 +790,27 @@ typedef struct dfn_memory_stats {
 #define DFN_STATUS_OUT_OF_FIXED_MEMORY -33
 
 /**
+ * No `dfinenet-service` of that name is running, or it has no room for another client.
+ */
+#define DFN_STATUS_SERVICE_UNAVAILABLE -40
+
+/**
+ * iceoryx2 refused a loan, send or receive (details in the log and in last_error).
+ */
+#define DFN_STATUS_TRANSPORT -41
+
+/**
+ * A frame sample's header is malformed: protocol version, pixel or depth format, or a
+ * layout that does not fit the sample.
+ */
+#define DFN_STATUS_PROTOCOL -42
+
+/**
+ * A call out of order: publish without a loaned slot, a second loan, read without a result.
+ */
+#define DFN_STATUS_CALL_ORDER -43
+
+/**
  * A Rust panic was caught; the handle is poisoned.
  */
 #define DFN_STATUS_PANIC -90
@@ -503,6 +837,134 @@ const char *dfn_version(void);
  * Real time: no allocation, bounded. Thread-safe.
  */
 uint32_t dfn_abi_version(void);
+
+/**
+ * Fills `config` with defaults: ABI fields, service "dfinenet/default", 640×480, u16 depth.
+ *
+ * # Safety
+ * `config` is NULL or points to writable memory for one `dfn_client_config`.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT`.
+ *
+ * Real time: no allocation, bounded. Thread-safe.
+ */
+dfn_status dfn_client_config_init(struct dfn_client_config *config);
+
+/**
+ * Connects to a running `dfinenet-service`: opens its services and creates this client's
+ * frame pool (frames of exactly the configured size) and result subscriber.
+ *
+ * # Safety
+ * `config` is NULL or filled by `dfn_client_config_init` with a NUL-terminated
+ * `service_name`; `out_client` NULL or writable; `error_buf` NULL or valid for
+ * `error_buf_len` bytes.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_ABI_MISMATCH`, `DFN_STATUS_INVALID_ARGUMENT` (bad
+ * geometry or depth format), `DFN_STATUS_SERVICE_UNAVAILABLE` (no service of that name
+ * runs, or it is full: retry later), `DFN_STATUS_PANIC`. The reason goes to `error_buf`.
+ *
+ * Real time: NOT real-time: creates shared memory and ports.
+ */
+dfn_status dfn_client_new(const struct dfn_client_config *config,
+                          struct dfn_client **out_client,
+                          char *error_buf,
+                          size_t error_buf_len);
+
+/**
+ * Disconnects: releases a loaned slot and a held result, destroys the ports. NULL is a no-op.
+ *
+ * # Safety
+ * `client` is NULL or a live handle; it must not be used afterwards.
+ *
+ * Real time: NOT real-time (unmaps shared memory, frees).
+ */
+void dfn_client_free(struct dfn_client *client);
+
+/**
+ * Loans a frame slot in shared memory and describes where to write RGB and depth.
+ *
+ * # Safety
+ * `client` NULL or a live handle; `out_slot` NULL or writable.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (a slot is already loaned),
+ * `DFN_STATUS_TRANSPORT` (pool exhausted), `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
+ *
+ * Real time: bounded; no allocation of ours (iceoryx2's loan makes one small one).
+ */
+dfn_status dfn_client_loan_frame(struct dfn_client *client, struct dfn_frame_slot *out_slot);
+
+/**
+ * Publishes the loaned slot (no copy: the service reads this memory) and wakes the service.
+ * `*out_seq` receives the frame's number, which its result carries back.
+ *
+ * # Safety
+ * `client` NULL or a live handle; `info` NULL or readable; `out_seq` NULL or writable.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (no slot loaned), `DFN_STATUS_TRANSPORT`,
+ * `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`. The slot is gone after the call either way.
+ *
+ * Real time: bounded, no allocation, never blocks (the service's buffer overflows safely:
+ * the latest frame wins).
+ */
+dfn_status dfn_client_publish(struct dfn_client *client,
+                              const struct dfn_client_frame_info *info,
+                              uint64_t *out_seq);
+
+/**
+ * Waits up to `timeout_us` for the result of frame `seq` and holds it in shared memory
+ * (releasing a result held from before). Results of other frames and clients are skipped.
+ *
+ * # Safety
+ * `client` NULL or a live handle; `out_result` NULL or writable.
+ *
+ * # Errors
+ * `DFN_STATUS_TIMEOUT` (> 0: no result in time — the frame was superseded by a newer one,
+ * or the service is not running; `*out_result` untouched), `DFN_STATUS_NULL_ARGUMENT`,
+ * `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`. The frame's own outcome
+ * is `out_result->header->status`.
+ *
+ * Real time: blocks at most `timeout_us` on an event listener (no spinning), no allocation.
+ */
+dfn_status dfn_client_wait_result(struct dfn_client *client,
+                                  uint64_t seq,
+                                  uint64_t timeout_us,
+                                  struct dfn_client_result *out_result);
+
+/**
+ * Hands the held result back to shared memory (its pointers become invalid).
+ *
+ * # Safety
+ * `client` NULL or a live handle.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (no result held), `DFN_STATUS_POISONED`.
+ *
+ * Real time: bounded, no allocation.
+ */
+dfn_status dfn_client_release_result(struct dfn_client *client);
+
+/**
+ * Copies the message of the last failed call on this handle (NUL-terminated; empty when
+ * none) into `buf`, and its length without the NUL into `*out_len`.
+ *
+ * # Safety
+ * `client` NULL or a live handle; `buf` NULL or valid for `buf_len` bytes; `out_len` NULL
+ * or writable.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT`; `DFN_STATUS_BUFFER_TOO_SMALL` (nothing written;
+ * `DFN_ERROR_MAX_LEN` bytes always suffice).
+ *
+ * Real time: no allocation, bounded.
+ */
+dfn_status dfn_client_last_error(const struct dfn_client *client,
+                                 char *buf,
+                                 size_t buf_len,
+                                 size_t *out_len);
 
 /**
  * Fills `config` with defaults: ABI fields set, no model sources, workers pinned, 1 s gap

@@ -11,8 +11,28 @@ pub const DFN_ABI_VERSION: u32 = 2;
 /// Bytes `dfn_engine_last_error` may need, terminating NUL included.
 pub const DFN_ERROR_MAX_LEN: usize = 512;
 
-// Depth formats are shared with frame samples in shared memory.
-pub use dfinenet_transport::protocol::{DFN_DEPTH_F32, DFN_DEPTH_U16};
+/// Depth samples are `uint16_t`, `depth_m = raw / depth_scale` (TUM 5000, KITTI 256); 0 = missing.
+pub const DFN_DEPTH_U16: u32 = 1;
+/// Depth samples are `float` metres; 0, NaN, ±inf and negative values are missing.
+pub const DFN_DEPTH_F32: u32 = 2;
+/// Version of the shared-memory layout (`dfn_shm_frame_header`, `dfn_shm_result_header`).
+pub const DFN_SHM_PROTOCOL_VERSION: u32 = 1;
+/// `dfn_shm_frame_header.rgb_format`: interleaved 8-bit R, G, B.
+pub const DFN_RGB8: u32 = 1;
+/// Alignment of a frame payload and of the depth plane inside it, bytes.
+pub const DFN_SHM_PAYLOAD_ALIGNMENT: usize = 64;
+/// Bytes of `dfn_shm_result_header.error` (NUL-terminated).
+pub const DFN_SHM_ERROR_LEN: usize = 256;
+
+// cbindgen emits constants of this crate only: the shared-memory protocol's are repeated
+// here as literals and held equal to dfinenet-transport's, which the service and clients use.
+const _: () = {
+    use dfinenet_transport::protocol as shm;
+    assert!(DFN_DEPTH_U16 == shm::DFN_DEPTH_U16 && DFN_DEPTH_F32 == shm::DFN_DEPTH_F32);
+    assert!(DFN_SHM_PROTOCOL_VERSION == shm::DFN_SHM_PROTOCOL_VERSION && DFN_RGB8 == shm::DFN_RGB8);
+    assert!(DFN_SHM_PAYLOAD_ALIGNMENT == shm::DFN_SHM_PAYLOAD_ALIGNMENT);
+    assert!(DFN_SHM_ERROR_LEN == shm::DFN_SHM_ERROR_LEN);
+};
 
 /// No previous frame (first frame, after reset or drop): relative pose is identity.
 pub const DFN_FLAG_NO_PREVIOUS_FRAME: u32 = 1;

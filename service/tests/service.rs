@@ -152,3 +152,36 @@ fn sigterm_stops_the_service_within_a_second() {
     assert!(status.success(), "exit status {status}");
     assert!(took < Duration::from_secs(1), "SIGTERM → exit took {took:?}");
 }
+
+#[test]
+fn kill_9_of_the_service_then_a_restart_the_client_carries_on() {
+    let name = unique_name("restart");
+    let mut service = ServiceProcess::start(&name);
+    let r = Reference::load();
+    let mut client = connect(&name);
+    for k in 0..3 {
+        let seq = publish(&mut client, &r, k);
+        assert_eq!(client.wait_result(seq, TIMEOUT).unwrap().header().status, 0);
+    }
+    service.kill_9();
+    // The camera keeps publishing into the void: never blocks, never fails.
+    for k in 3..6 {
+        let seq = publish(&mut client, &r, k);
+        assert!(client.wait_result(seq, Duration::from_millis(50)).is_err(), "no service, no result");
+    }
+    // A new service on the same name: starts cleanly (dead resources are cleaned up) ...
+    let _service = ServiceProcess::start(&name);
+    // ... and the same client, same ports, is served again.
+    let started = Instant::now();
+    let mut k = 6;
+    let served = loop {
+        let seq = publish(&mut client, &r, k);
+        k += 1;
+        if let Ok(got) = client.wait_result(seq, Duration::from_millis(200)) {
+            break got.header().status;
+        }
+        assert!(started.elapsed() < Duration::from_secs(10), "not served 10 s after the restart");
+    };
+    eprintln!("served again {:.0} ms after the restart, {} frames lost", started.elapsed().as_secs_f64() * 1e3, k - 7);
+    assert_eq!(served, 0);
+}

@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+pub mod c_build;
+
 use dfinenet_runtime::{Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth};
 use serde::Deserialize;
 

@@ -10,89 +10,12 @@ use std::process::Command;
 use dfinenet_ffi::{dfn_frame_result, DFN_FLAG_NO_PREVIOUS_FRAME};
 use dfinenet_runtime::pose::{isometry_from_vec6, quaternion_xyzw, to_row_major};
 use dfinenet_runtime::DepthOut;
+use dfinenet_tests::c_build::{compile, run, static_library};
 use dfinenet_tests::{fixture_engine, fixtures_dir, model, Reference};
 
 // The product's allocator: engines reserve fixed memory by default (design §8).
 #[global_allocator]
 static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn run(cmd: &mut Command) -> std::process::Output {
-    let out = cmd.output().unwrap_or_else(|e| panic!("{cmd:?}: {e}"));
-    assert!(
-        out.status.success(),
-        "{cmd:?} failed ({}):\n{}\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-/// libdfinenet.a and its link line, built once for all tests of this binary.
-fn static_library() -> (PathBuf, Vec<String>) {
-    static LIB: std::sync::OnceLock<(PathBuf, Vec<String>)> = std::sync::OnceLock::new();
-    LIB.get_or_init(build_static_library).clone()
-}
-
-/// Builds libdfinenet.a (same profile as this test) and returns it with the native libraries
-/// a static Rust library needs, as rustc reports them. The whole workspace with all targets
-/// is built, not `-p dfinenet-ffi`: that resolves dependency features as `cargo test
-/// --workspace` did, so nothing (tract above all) is rebuilt.
-fn build_static_library() -> (PathBuf, Vec<String>) {
-    let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| workspace().join("target"));
-    let release = !cfg!(debug_assertions);
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut build = Command::new(cargo);
-    build
-        .current_dir(workspace())
-        .args(["build", "--locked", "-q", "-p", "libdfinenet", "--lib"])
-        .env("CARGO_TARGET_DIR", &target);
-    if release {
-        build.arg("--release");
-    }
-    run(&mut build);
-    let lib = target.join(if release { "release" } else { "debug" }).join("libdfinenet.a");
-    assert!(lib.exists(), "{} not built", lib.display());
-    // The native libraries of a Rust staticlib come from std and are the same for every
-    // staticlib on a target; ask rustc for them on an empty one.
-    let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("empty.rs"), "").unwrap();
-    let out = run(Command::new("rustc").current_dir(dir.path()).args([
-        "--crate-type",
-        "staticlib",
-        "--print",
-        "native-static-libs",
-        "empty.rs",
-    ]));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    let line = stderr
-        .lines()
-        .find_map(|l| l.split("native-static-libs:").nth(1))
-        .expect("rustc printed no native-static-libs");
-    (lib, line.split_whitespace().map(str::to_owned).collect())
-}
-
-const WARNINGS: [&str; 4] = ["-Wall", "-Wextra", "-Wpedantic", "-Werror"];
-
-fn compile(compiler: &str, std: &str, sources: &[&str], extra: &[&str], out: &Path, lib: &(PathBuf, Vec<String>)) {
-    let mut cmd = Command::new(compiler);
-    cmd.arg(format!("-std={std}")).args(WARNINGS).arg("-I").arg(workspace().join("include"));
-    if compiler == "g++" {
-        cmd.args(["-x", "c++"]);
-    }
-    for s in sources {
-        cmd.arg(workspace().join("tests/c").join(s));
-    }
-    if compiler == "g++" {
-        cmd.args(["-x", "none"]);
-    }
-    cmd.args(extra).arg(&lib.0).args(&lib.1).arg("-o").arg(out);
-    run(&mut cmd);
-}
 
 fn program_args(out_file: &Path) -> Vec<String> {
     let r = Reference::load();

@@ -1,0 +1,112 @@
+//! The C client: tests/c/dfinenet_client.c, built against libdfinenet.a, publishes the
+//! reference frames through `dfn_client_*` to a running `dfinenet-service`; every result must
+//! equal the in-process engine's for the same frames. And kill -9 of such a client mid-stream:
+//! the service serves the next client.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::{connect, info, publish, unique_name, ServiceProcess};
+use dfinenet_ffi::c_frame_result;
+use dfinenet_runtime::DepthOut;
+use dfinenet_tests::c_build::{compile, run, static_library};
+use dfinenet_tests::{fixture_engine, fixtures_dir, Reference};
+use dfinenet_transport::protocol::dfn_shm_result_header;
+
+#[global_allocator]
+static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
+fn client_program(dir: &Path) -> PathBuf {
+    let exe = dir.join("dfinenet_client");
+    compile("gcc", "c11", &["dfinenet_client.c"], &[], &exe, &static_library());
+    exe
+}
+
+fn client_args(service: &str, n: usize, out: &str) -> Vec<String> {
+    let r = Reference::load();
+    let f = r.frame(0);
+    let p = |name: &str| fixtures_dir().join("reference").join(name).display().to_string();
+    vec![
+        service.to_string(),
+        r.width.to_string(),
+        r.height.to_string(),
+        r.depth_scale.to_string(),
+        f.intrinsics.fx_px.to_string(),
+        f.intrinsics.fy_px.to_string(),
+        f.intrinsics.cx_px.to_string(),
+        f.intrinsics.cy_px.to_string(),
+        p("frame0_rgb.u8"),
+        p("frame0_depth.u16le"),
+        p("frame1_rgb.u8"),
+        p("frame1_depth.u16le"),
+        n.to_string(),
+        out.to_string(),
+    ]
+}
+
+#[test]
+fn a_c_client_gets_what_the_in_process_engine_computes() {
+    let name = unique_name("c-client");
+    let _service = ServiceProcess::start(&name);
+    let dir = tempfile::tempdir().unwrap();
+    let exe = client_program(dir.path());
+    let out = dir.path().join("results.bin");
+    const N: usize = 8;
+    run(Command::new(&exe).args(client_args(&name, N, out.to_str().unwrap())));
+
+    let r = Reference::load();
+    let mut engine = fixture_engine();
+    let (w, h) = engine.depth_size();
+    let n = (w * h) as usize;
+    let bytes = std::fs::read(&out).unwrap();
+    let per_frame = 4 * n + std::mem::size_of::<dfn_shm_result_header>();
+    assert_eq!(bytes.len(), N * per_frame, "one depth map and header per frame");
+    for (k, chunk) in bytes.chunks_exact(per_frame).enumerate() {
+        let depth: Vec<f32> =
+            chunk[..4 * n].chunks_exact(4).map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]])).collect();
+        // SAFETY: the C program wrote a dfn_shm_result_header (layout asserted on both sides).
+        let header = unsafe { std::ptr::read_unaligned(chunk[4 * n..].as_ptr().cast::<dfn_shm_result_header>()) };
+        let mut expected = vec![0.0; n];
+        let mut frame = r.frame(k % 2);
+        frame.timestamp_us = info(&r, k).timestamp_us;
+        let result = engine.process(&frame, &mut DepthOut { model_res: &mut expected, sensor_res: None }).unwrap();
+        assert_eq!(header.status, 0);
+        assert_eq!(depth, expected, "depth of frame {k}");
+        let (mut ours, mut theirs) = (header.result, c_frame_result(&result));
+        (ours.timings, theirs.timings) = (Default::default(), Default::default());
+        assert_eq!(ours, theirs, "poses and flags of frame {k}");
+    }
+}
+
+#[test]
+fn kill_9_of_a_client_mid_stream_and_the_service_serves_the_next_one() {
+    let name = unique_name("c-client-kill");
+    let service = ServiceProcess::start(&name);
+    let dir = tempfile::tempdir().unwrap();
+    let exe = client_program(dir.path());
+    let mut victim =
+        Command::new(&exe).args(client_args(&name, 1_000_000, "-")).stdout(Stdio::piped()).spawn().unwrap();
+    let mut lines = BufReader::new(victim.stdout.take().unwrap()).lines();
+    for _ in 0..5 {
+        let line = lines.next().expect("the client prints a line per frame").unwrap();
+        assert!(line.contains("status 0"), "{line}");
+    }
+    // Mid-stream: it may hold a loaned slot, a published frame and a borrowed result.
+    victim.kill().unwrap();
+    victim.wait().unwrap();
+
+    let r = Reference::load();
+    let mut client = connect(&name);
+    for k in 0..5 {
+        let seq = publish(&mut client, &r, 100 + k);
+        let got = client.wait_result(seq, Duration::from_secs(5)).unwrap();
+        assert_eq!(got.header().status, 0, "{}", got.error());
+    }
+    // And a new C client process is served end to end.
+    run(Command::new(&exe).args(client_args(&name, 3, "-")));
+    drop(service);
+}
