@@ -2,3 +2,4 @@
 //! `dfinenet_runtime::memory`, shared with the fixed-memory proofs.)
 
 pub mod machine;
+pub mod recorded;

@@ -63,7 +63,8 @@ fn malformed_frames_get_error_results_and_the_next_good_frame_is_served() {
     let _service = ServiceProcess::start(&name);
     let r = Reference::load();
     let mut client = connect(&name);
-    let bad: [(&str, i32, &dyn Fn(&mut dfinenet_transport::protocol::dfn_shm_frame_header)); 4] = [
+    type Edit<'a> = &'a dyn Fn(&mut dfinenet_transport::protocol::dfn_shm_frame_header);
+    let bad: [(&str, i32, Edit); 4] = [
         ("unknown depth format", DFN_STATUS_PROTOCOL, &|h| h.depth_format = 77),
         ("protocol version", DFN_STATUS_PROTOCOL, &|h| h.protocol_version = 2),
         ("larger than the service accepts", DFN_STATUS_FRAME_SIZE, &|h| h.width = 100_000),
@@ -184,4 +185,19 @@ fn kill_9_of_the_service_then_a_restart_the_client_carries_on() {
     };
     eprintln!("served again {:.0} ms after the restart, {} frames lost", started.elapsed().as_secs_f64() * 1e3, k - 7);
     assert_eq!(served, 0);
+}
+
+#[test]
+fn a_camera_faster_than_the_engine_never_blocks_and_the_latest_frame_is_served() {
+    let name = unique_name("latest");
+    let _service = ServiceProcess::start(&name);
+    let r = Reference::load();
+    let mut client = connect(&name);
+    // Ten frames back to back, no waiting: the subscriber buffer holds one, the newest
+    // replaces an unread older one (safe overflow), so publish never blocks or fails.
+    let started = Instant::now();
+    let seqs: Vec<u64> = (0..10).map(|k| publish(&mut client, &r, k)).collect();
+    assert!(started.elapsed() < Duration::from_secs(1), "publishing blocked");
+    let last = client.wait_result(seqs[9], TIMEOUT).unwrap();
+    assert_eq!(last.header().status, 0, "the latest frame is always served: {}", last.error());
 }

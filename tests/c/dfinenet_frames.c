@@ -1,16 +1,29 @@
 /*
  * Runs N frames through libdfinenet and prints the fixed-memory footprint: with the
- * default config the frame path makes no heap allocation after dfn_engine_new, so under
- * valgrind the "total heap usage" of a run is the same for N = K and N = 2K frames
- * (tests/tests/c_api.rs checks that).
+ * default config the frame path makes no heap allocation after dfn_engine_new.
+ * Under valgrind, with XTREE given, it asks memcheck to dump its heap tree right before and
+ * right after the frame loop (XTREE.before.kcg, XTREE.after.kcg): the allocation and free
+ * counts in their "totals:" lines must be equal, for N = K and N = 2K frames
+ * (tests/tests/c_api.rs checks that). The whole run's "total heap usage" is not compared:
+ * model loading varies by ±1 allocation from run to run (tract's optimizer walks hash maps
+ * whose order depends on std's per-process random seed).
  *
- * usage: dfinenet_frames DEPTH.onnx POSE.onnx W H SCALE RGB0 DEPTH0 RGB1 DEPTH1 N
+ * usage: dfinenet_frames DEPTH.onnx POSE.onnx W H SCALE RGB0 DEPTH0 RGB1 DEPTH1 N [XTREE]
  * prints: "frames N high_water BYTES overflows COUNT"
  */
 #include "dfinenet.h"
 
 #include <stdio.h>
 #include <stdlib.h>
+#include <valgrind/valgrind.h>
+
+/* Asks memcheck for its heap tree now (a no-op outside valgrind). */
+static void dump_heap_tree(const char *prefix, const char *phase) {
+    if (!prefix || !RUNNING_ON_VALGRIND) return;
+    char command[4096];
+    snprintf(command, sizeof command, "xtmemory %s.%s.kcg", prefix, phase);
+    VALGRIND_MONITOR_COMMAND(command);
+}
 
 static void *read_file(const char *path) {
     FILE *f = fopen(path, "rb");
@@ -31,8 +44,8 @@ static void *read_file(const char *path) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 11) {
-        fprintf(stderr, "usage: %s DEPTH POSE W H SCALE RGB0 DEPTH0 RGB1 DEPTH1 N\n", argv[0]);
+    if (argc != 11 && argc != 12) {
+        fprintf(stderr, "usage: %s DEPTH POSE W H SCALE RGB0 DEPTH0 RGB1 DEPTH1 N [XTREE]\n", argv[0]);
         return 2;
     }
     uint32_t w = (uint32_t)atoi(argv[3]), h = (uint32_t)atoi(argv[4]);
@@ -40,6 +53,7 @@ int main(int argc, char **argv) {
     void *rgb[2] = {read_file(argv[6]), read_file(argv[8])};
     void *depth[2] = {read_file(argv[7]), read_file(argv[9])};
     long frames = atol(argv[10]);
+    const char *xtree = argc == 12 ? argv[11] : NULL;
 
     dfn_config config;
     dfn_config_init(&config);
@@ -54,6 +68,7 @@ int main(int argc, char **argv) {
     }
     float *out = (float *)malloc(sizeof(float) * w * h); /* made once, before the frame loop */
     dfn_frame_result result;
+    dump_heap_tree(xtree, "before");
     for (long k = 0; k < frames; k++) {
         dfn_frame frame = {0};
         frame.timestamp_us = 1000000u + 33333u * (uint64_t)k;
@@ -78,6 +93,7 @@ int main(int argc, char **argv) {
             return 1;
         }
     }
+    dump_heap_tree(xtree, "after");
     dfn_memory_stats m;
     dfn_memory_stats_get(&m);
     printf("frames %ld high_water %llu overflows %llu\n", frames, (unsigned long long)m.high_water_bytes,

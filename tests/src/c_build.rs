@@ -86,4 +86,3 @@ pub fn compile(compiler: &str, std: &str, sources: &[&str], extra: &[&str], out:
     cmd.args(extra).arg(&lib.0).args(&lib.1).arg("-o").arg(out);
     run(&mut cmd);
 }
-

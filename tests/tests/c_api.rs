@@ -2,15 +2,15 @@
 //! link line rustc prints (`--print native-static-libs`), run on the fixture models, and
 //! compared with the Rust API's results for the same frames; the header alone, and in two
 //! translation units; the same program under AddressSanitizer + UBSan and under valgrind;
-//! and valgrind's heap-allocation count of a C program, the same for K and 2K frames.
+//! and valgrind's heap-allocation counts around the frame loop of a C program: unchanged over K and 2K frames.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use dfinenet_ffi::{dfn_frame_result, DFN_FLAG_NO_PREVIOUS_FRAME};
 use dfinenet_runtime::pose::{isometry_from_vec6, quaternion_xyzw, to_row_major};
 use dfinenet_runtime::DepthOut;
-use dfinenet_tests::c_build::{compile, run, static_library};
+use dfinenet_tests::c_build::{compile, run, static_library, workspace, WARNINGS};
 use dfinenet_tests::{fixture_engine, fixtures_dir, model, Reference};
 
 // The product's allocator: engines reserve fixed memory by default (design §8).
@@ -167,6 +167,21 @@ fn heap_usage(stderr: &str) -> (u64, u64) {
     (number(0), number(2))
 }
 
+/// Allocations and frees so far, from the `totals:` line of a memcheck heap tree
+/// (`--xtree-memory=full`: events curB curBk totB totBk totFdB totFdBk).
+fn xtree_totals(path: &Path) -> (u64, u64) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let totals: Vec<u64> = text
+        .lines()
+        .find_map(|l| l.strip_prefix("totals:"))
+        .expect("no totals line in the heap tree")
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(totals.len(), 6, "unexpected xtree events: {totals:?}");
+    (totals[3], totals[5])
+}
+
 #[test]
 fn c_frame_loop_heap_allocations_do_not_grow_with_frames_under_valgrind() {
     let lib = static_library();
@@ -176,21 +191,37 @@ fn c_frame_loop_heap_allocations_do_not_grow_with_frames_under_valgrind() {
     let mut args = program_args(Path::new("unused"));
     args.pop();
     const K: u32 = 30;
-    let runs: Vec<((u64, u64), String)> = [K, 2 * K]
+    // Per run: valgrind's heap counts right before and right after the frame loop (the
+    // program asks memcheck for them), the whole run's "total heap usage", the footprint.
+    let runs: Vec<([(u64, u64); 2], (u64, u64), String)> = [K, 2 * K]
         .iter()
         .map(|frames| {
+            let prefix = dir.path().join(format!("heap{frames}"));
             let out = run(Command::new("valgrind")
-                .args(["--error-exitcode=99", "--leak-check=no"])
+                .args(["--error-exitcode=99", "--leak-check=no", "--xtree-memory=full"])
+                .arg(format!("--xtree-memory-file={}", dir.path().join(format!("end{frames}.kcg")).display()))
                 .arg(&exe)
                 .args(&args)
-                .arg(frames.to_string()));
+                .arg(frames.to_string())
+                .arg(&prefix));
+            let tree = |phase: &str| xtree_totals(&prefix.with_extension(format!("{phase}.kcg")));
             let stdout = String::from_utf8_lossy(&out.stdout).trim().to_owned();
-            (heap_usage(&String::from_utf8_lossy(&out.stderr)), stdout)
+            ([tree("before"), tree("after")], heap_usage(&String::from_utf8_lossy(&out.stderr)), stdout)
         })
         .collect();
-    println!("K = {K}: {:?}\n2K: {:?}", runs[0], runs[1]);
+    for (frames, (loop_counts, total, footprint)) in [K, 2 * K].iter().zip(&runs) {
+        println!(
+            "{frames} frames: (allocs, frees) before the loop {:?}, after {:?}; whole run {total:?}; {footprint}",
+            loop_counts[0], loop_counts[1]
+        );
+    }
     let high_water = |s: &str| s.split_whitespace().nth(3).unwrap().to_owned();
-    assert!(runs[0].1.ends_with("overflows 0") && runs[1].1.ends_with("overflows 0"), "{runs:?}");
-    assert_eq!(high_water(&runs[0].1), high_water(&runs[1].1), "high-water mark grew with frames");
-    assert_eq!(runs[0].0, runs[1].0, "heap allocations/frees grew with the number of frames: {runs:?}");
+    assert!(runs[0].2.ends_with("overflows 0") && runs[1].2.ends_with("overflows 0"), "{runs:?}");
+    assert_eq!(high_water(&runs[0].2), high_water(&runs[1].2), "high-water mark grew with frames");
+    for (frames, (loop_counts, _, _)) in [K, 2 * K].iter().zip(&runs) {
+        assert_eq!(loop_counts[0], loop_counts[1], "{frames} frames allocated or freed on the heap: {loop_counts:?}");
+    }
+    // The whole run's totals differ by ±1 allocation from run to run, frame count aside: model
+    // loading in tract walks hash maps seeded per process. Measured, not asserted; the frame
+    // loop's own counts above are.
 }

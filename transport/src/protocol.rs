@@ -304,9 +304,10 @@ pub fn write_error(field: &mut [u8; DFN_SHM_ERROR_LEN], args: core::fmt::Argumen
 /// The error field as text (up to its first NUL).
 pub fn error_text(field: &[u8; DFN_SHM_ERROR_LEN]) -> &str {
     let end = field.iter().position(|&b| b == 0).unwrap_or(field.len());
-    match core::str::from_utf8(&field[..end]) {
+    let text = field.get(..end).unwrap_or(&[]);
+    match core::str::from_utf8(text) {
         Ok(s) => s,
-        Err(e) => core::str::from_utf8(&field[..e.valid_up_to()]).unwrap_or(""),
+        Err(e) => core::str::from_utf8(text.get(..e.valid_up_to()).unwrap_or(&[])).unwrap_or(""),
     }
 }
 

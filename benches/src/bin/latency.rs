@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 
 use clap::{Parser, ValueEnum};
 use dfinenet_benches::machine::{peak_rss_mib, process_cpu_seconds, Machine};
+use dfinenet_benches::recorded::{record, Recorded};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth};
-use dfinenet_sim::{Camera, SensorModel, SequenceConfig, Simulation};
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
@@ -94,37 +94,6 @@ struct Budget {
     warmup_frames: u64,
     frames: u64,
     camera_rate_hz: f64,
-}
-
-/// A sensor frame kept in memory: RGB8 and TUM-style u16 depth (5000 units per metre).
-struct Recorded {
-    rgb: Vec<u8>,
-    depth: Vec<u16>,
-}
-
-fn record(width: u32, height: u32, n: usize) -> Result<Vec<Recorded>, Box<dyn std::error::Error>> {
-    let camera = Camera {
-        width,
-        height,
-        fx: 517.3 * f64::from(width) / 640.0,
-        fy: 516.5 * f64::from(height) / 480.0,
-        cx: 318.6 * f64::from(width) / 640.0,
-        cy: 255.3 * f64::from(height) / 480.0,
-    };
-    let sim = Simulation::new(SequenceConfig {
-        frames: n,
-        seed: 77,
-        camera,
-        sensors: vec![SensorModel::PAPER],
-        ..SequenceConfig::default()
-    })?;
-    Ok((0..n)
-        .map(|k| {
-            let f = sim.frame(k);
-            let depth = dfinenet_sim::sequence::encode_depth(&f.sensors[0], 5000.0);
-            Recorded { rgb: f.rendered.rgb, depth }
-        })
-        .collect())
 }
 
 /// Processes one frame through the chosen API.
