@@ -688,6 +688,11 @@ typedef struct dfn_shm_frame_header {
 #define DFN_STATUS_TIMEOUT 1
 
 /**
+ * Non-error: a signal (SIGINT, SIGTERM) interrupted a wait (`dfn_client_wait_result`).
+ */
+#define DFN_STATUS_INTERRUPTED 2
+
+/**
  * A required pointer argument was NULL.
  */
 #define DFN_STATUS_NULL_ARGUMENT -1
@@ -923,7 +928,8 @@ dfn_status dfn_client_publish(struct dfn_client *client,
  *
  * # Errors
  * `DFN_STATUS_TIMEOUT` (> 0: no result in time — the frame was superseded by a newer one,
- * or the service is not running; `*out_result` untouched), `DFN_STATUS_NULL_ARGUMENT`,
+ * or the service is not running; `*out_result` untouched), `DFN_STATUS_INTERRUPTED` (> 0: a
+ * signal woke the wait; check your shutdown flag, then wait again if you like), `DFN_STATUS_NULL_ARGUMENT`,
  * `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`. The frame's own outcome
  * is `out_result->header->status`.
  *

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole benchmark set in one invocation, on an otherwise idle machine: the latency binary
 # (Rust API flat and at camera rate, C API flat, all on fixed memory; Rust flat on the system
-# allocator) on the shipped model, ONNX Runtime on the same
+# allocator) on the shipped model, the shared-memory transport overhead (service loop + client
+# over iceoryx2), ONNX Runtime on the same
 # graphs and frames (sequential 2 threads; 2 concurrent sessions × 1 thread), FLOPs and peak;
 # writes benches/report/latest.{json,md} (committed; the README quotes it).
 #
@@ -24,6 +25,7 @@ trap 'rm -rf "$run"' EXIT
 "$bin/latency" --api rust --pace camera --frames "$frames" --json "$run/latency_rust_camera.json"
 "$bin/latency" --api c --pace flat --frames "$frames" --json "$run/latency_c_flat.json"
 "$bin/latency" --api rust --pace flat --memory system --frames "$frames" --json "$run/latency_rust_flat_system.json"
+"$bin/transport" --frames "$frames" --json "$run/transport.json"
 "$python" benches/ort/side_by_side.py --depth models/dfinenet-rt/depth.onnx --pose models/dfinenet-rt/pose.onnx \
   --frames-dir "$run/frames" --frames "$frames" --json "$run/ort.json"
 "$python" benches/ort/report.py "$run" benches/report

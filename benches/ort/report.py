@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Merges one benchmark run (scripts/bench-report.sh) into benches/report/latest.{json,md}:
 our latency binary (Rust API flat and at camera rate, C API flat; fixed memory, and the Rust
-API flat once more on the system allocator) against ONNX Runtime on the
+API flat once more on the system allocator), the shared-memory transport overhead, against ONNX Runtime on the
 same graphs and frames, the ours/ORT ratios for p50 and p99, and achieved GFLOP/s against
 this CPU's peak."""
 
@@ -18,6 +18,7 @@ from onnx_flops import cpu_peak_gflops, graph_flops  # noqa: E402
 run_dir, out_dir = Path(sys.argv[1]), Path(sys.argv[2])
 ours = {k: json.loads((run_dir / f"latency_{k}.json").read_text()) for k in ("rust_flat", "rust_camera", "c_flat", "rust_flat_system")}
 ort = json.loads((run_dir / "ort.json").read_text())
+transport = json.loads((run_dir / "transport.json").read_text())
 depth, pose = ours["rust_flat"]["depth_model"], ours["rust_flat"]["pose_model"]
 flops = {"depth": graph_flops(depth), "pose": graph_flops(pose)}
 gflop = (flops["depth"] + flops["pose"]) / 1e9
@@ -31,6 +32,7 @@ report = {
     "peak": peak,
     "graphs": {"depth": depth, "pose": pose, "gflop_per_frame": {"depth": flops["depth"] / 1e9, "pose": flops["pose"] / 1e9}},
     "ours": ours,
+    "transport": transport,
     "onnxruntime": ort,
     "ratios_ours_over_ort": {
         "whole_frame_vs_ort_sequential": {"p50": rf["p50_ms"] / seq["p50_ms"], "p99": rf["p99_ms"] / seq["p99_ms"]},
@@ -77,6 +79,24 @@ lines += [
 for name, r in (("fixed (default)", fx), ("system allocator", sy)):
     lines.append(f"| {name} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} | {r['p999_ms']:.2f} | {r['max_ms']:.2f} | {r['jitter_std_ms']:.2f} | {r['jitter_p99_minus_p50_ms']:.2f} | {r['cpu_ms_per_frame']:.1f} | {r['peak_rss_mib']:.0f} |")
 lines += [
+    "",
+    "## Shared-memory transport (dfinenet-service loop and client over iceoryx2)",
+    "",
+    "`transport` bench: the service loop (`Server::serve`, what `dfinenet-service` runs) on one thread, the client on "
+    "another; each recorded 640×480 frame is written into a loaned slot (not timed), then publish → result in hand is "
+    "timed. Overhead = that round trip minus the engine's own time for the frame (`timings.total_us` of the result): "
+    "header checks, loans, send, notify, wake-ups, receive on both sides. "
+    f"{transport['frames']} frames after {transport['warmup_frames']} warm-up.",
+    "",
+    "| | p50 (ms) | p99 | p99.9 | max | mean |",
+    "|---|---:|---:|---:|---:|---:|",
+]
+for name in ("round_trip", "engine", "overhead"):
+    q = transport[name]
+    lines.append(f"| {name.replace('_', ' ')} | {q['p50_ms']:.3f} | {q['p99_ms']:.3f} | {q['p999_ms']:.3f} | {q['max_ms']:.3f} | {q['mean_ms']:.3f} |")
+lines += [
+    "",
+    f"Budget: overhead p99 ≤ {transport['budget_overhead_p99_ms']:.2f} ms: **{transport['verdict']}**.",
     "",
     f"## Side by side with ONNX Runtime {ort['onnxruntime']} (CPU provider, same graphs, same frames, same invocation)",
     "",

@@ -121,6 +121,7 @@ fn status_of_client(e: &ClientError) -> dfn_status {
         ClientError::WrongLength { .. } => DFN_STATUS_FRAME_BUFFER,
         ClientError::WrongDepthFormat { .. } => DFN_STATUS_INVALID_ARGUMENT,
         ClientError::Timeout { .. } => DFN_STATUS_TIMEOUT,
+        ClientError::Interrupted { .. } => DFN_STATUS_INTERRUPTED,
     }
 }
 
@@ -389,7 +390,8 @@ pub unsafe extern "C" fn dfn_client_publish(
 ///
 /// # Errors
 /// `DFN_STATUS_TIMEOUT` (> 0: no result in time — the frame was superseded by a newer one,
-/// or the service is not running; `*out_result` untouched), `DFN_STATUS_NULL_ARGUMENT`,
+/// or the service is not running; `*out_result` untouched), `DFN_STATUS_INTERRUPTED` (> 0: a
+/// signal woke the wait; check your shutdown flag, then wait again if you like), `DFN_STATUS_NULL_ARGUMENT`,
 /// `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`. The frame's own outcome
 /// is `out_result->header->status`.
 ///

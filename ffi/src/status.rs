@@ -12,6 +12,8 @@ pub type dfn_status = i32;
 pub const DFN_STATUS_OK: dfn_status = 0;
 /// Non-error: nothing arrived within the timeout (`dfn_client_wait_result`).
 pub const DFN_STATUS_TIMEOUT: dfn_status = 1;
+/// Non-error: a signal (SIGINT, SIGTERM) interrupted a wait (`dfn_client_wait_result`).
+pub const DFN_STATUS_INTERRUPTED: dfn_status = 2;
 /// A required pointer argument was NULL.
 pub const DFN_STATUS_NULL_ARGUMENT: dfn_status = -1;
 /// An argument is out of range (unknown depth format, bad flag, …).
@@ -107,6 +109,7 @@ pub extern "C" fn dfn_status_str(status: dfn_status) -> *const c_char {
     let s: &'static std::ffi::CStr = match status {
         DFN_STATUS_OK => c"ok",
         DFN_STATUS_TIMEOUT => c"nothing arrived within the timeout",
+        DFN_STATUS_INTERRUPTED => c"a signal interrupted the wait",
         DFN_STATUS_NULL_ARGUMENT => c"a required pointer argument was NULL",
         DFN_STATUS_INVALID_ARGUMENT => c"an argument is out of range",
         DFN_STATUS_BUFFER_TOO_SMALL => c"a caller buffer is too small",

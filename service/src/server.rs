@@ -1,11 +1,11 @@
 //! The service loop: wait on the frames listener, run the engine on each received sample in
 //! place, write depth + poses + status + timings into a loaned result sample, publish, notify.
 //!
-//! Real time (design §8): everything is created in [`Server::new`] — engine, ports, pools
-//! (iceoryx2 zero-fills, and so pre-faults, the result pool it creates), one warm-up loan —
-//! and [`Server::serve`] runs inside a [`FixedScope`], so what iceoryx2 still allocates per
-//! loan comes from the fixed arena; `fixed_memory_service` proves no call reaches the system
-//! allocator over 10 000 frames.
+//! Real time (design §8): everything is created in [`Server::new`] — engine, ports, the
+//! result pool (pre-faulted: every page mapped), one warm-up loan — and [`Server::serve`] runs
+//! inside a [`FixedScope`], so what iceoryx2 still allocates per loan comes from the fixed
+//! arena; `fixed_memory_service` proves no call reaches the system allocator over 10 000
+//! frames. A new client's frame pool is mapped in on its first frame.
 
 use std::mem::MaybeUninit;
 use std::time::Duration;
@@ -14,12 +14,13 @@ use dfinenet_ffi::{c_frame_result, status_of};
 use dfinenet_runtime::memory::{self, FixedScope, MemoryStats};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, EngineError, ModelSource};
 use dfinenet_transport::clock::monotonic_us;
-use dfinenet_transport::iceoryx2::port::listener::Listener;
+use dfinenet_transport::iceoryx2::port::listener::{Listener, ListenerWaitError};
 use dfinenet_transport::iceoryx2::port::notifier::Notifier;
 use dfinenet_transport::iceoryx2::port::publisher::Publisher;
 use dfinenet_transport::iceoryx2::port::subscriber::Subscriber;
 use dfinenet_transport::iceoryx2::prelude::*;
 use dfinenet_transport::iceoryx2::sample::Sample;
+use dfinenet_transport::prefault::populate_mapping_of;
 use dfinenet_transport::protocol::{
     dfn_frame_result, dfn_shm_frame_header, dfn_shm_result_header, write_error, DFN_SHM_ERROR_LEN,
     DFN_SHM_PROTOCOL_VERSION,
@@ -73,6 +74,8 @@ pub struct Server {
     budget_us: u64,
     depth_size: (u32, u32),
     last_client: Option<u64>,
+    /// Clients whose frame pools are mapped in (the oldest forgotten beyond 16).
+    mapped_clients: heapless::Vec<u64, 16>,
     last_refusal_log_us: u64,
     stats: ServiceStats,
     // Ports before services before node: the drop order iceoryx2 expects.
@@ -136,6 +139,7 @@ impl Server {
             budget_us: (config.latency_budget_ms * 1_000.0) as u64,
             depth_size,
             last_client: None,
+            mapped_clients: heapless::Vec::new(),
             last_refusal_log_us: 0,
             stats: ServiceStats::default(),
             frames,
@@ -145,10 +149,17 @@ impl Server {
             _services: services,
             node,
         };
-        // A loan returned unsent: iceoryx2's per-port lazy state exists before the first frame.
+        // A loan returned unsent: iceoryx2's per-port lazy state exists before the first frame,
+        // and through it the result pool's pages are mapped in now rather than on first use.
         {
             let _scope = server.fixed_memory.then(FixedScope::enter);
-            drop(server.results.loan_slice_uninit(server.depth_len()).map_err(transport("warm-up loan"))?);
+            let mut loan = server.results.loan_slice_uninit(server.depth_len()).map_err(transport("warm-up loan"))?;
+            match populate_mapping_of(loan.payload_mut().as_ptr().cast::<u8>(), true) {
+                Ok(bytes) => {
+                    log::info!("result pool: {:.1} MiB of shared memory pre-faulted", bytes as f64 / 1048576.0)
+                }
+                Err(e) => log::warn!("result pool not pre-faulted ({e}); its pages fault in on first use"),
+            }
         }
         Ok(server)
     }
@@ -165,7 +176,12 @@ impl Server {
     /// server stays usable.
     pub fn serve(&mut self, timeout: Duration) -> Result<u32, ServerError> {
         let _scope = self.fixed_memory.then(FixedScope::enter);
-        self.frames_listener.timed_wait(|_| {}, timeout).map_err(transport("wait for a frame"))?;
+        match self.frames_listener.timed_wait(|_| {}, timeout) {
+            Ok(_) => {}
+            // SIGINT/SIGTERM woke the wait: not a failure; the caller checks for termination.
+            Err(ListenerWaitError::InterruptSignal) => return Ok(0),
+            Err(e) => return Err(transport("wait for a frame")(e)),
+        }
         let mut answered = 0;
         while let Some(sample) = self.frames.receive().map_err(transport("receive a frame"))? {
             self.answer(&sample)?;
@@ -195,9 +211,9 @@ impl Server {
         };
         {
             let payload: &mut [MaybeUninit<f32>] = out.payload_mut();
-            // SAFETY: iceoryx2 zero-fills the result pool when it creates it and this
-            // publisher only ever writes f32 into it, so every element is an initialised f32;
-            // MaybeUninit<f32> has f32's layout.
+            // SAFETY: the result pool is a new POSIX shared-memory object, which the kernel
+            // zero-fills, and this publisher only ever writes f32 into it, so every element is
+            // an initialised f32; MaybeUninit<f32> has f32's layout.
             let depth = unsafe { &mut *(payload as *mut [MaybeUninit<f32>] as *mut [f32]) };
             match frame_in(&h, sample.payload(), self.limits) {
                 Err((status, why)) => {
@@ -209,6 +225,7 @@ impl Server {
                         // Another camera stream: no pose across the switch, its own clock.
                         self.engine.begin_new_stream();
                         self.last_client = Some(h.client_id);
+                        self.map_in_new_client(h.client_id, sample.payload().as_ptr());
                     }
                     match self.engine.process(&frame, &mut DepthOut { model_res: depth, sensor_res: None }) {
                         Ok(r) => header.result = c_frame_result(&r),
@@ -231,6 +248,21 @@ impl Server {
         self.results_notifier.notify().map_err(transport("notify result subscribers"))?;
         self.count(&header);
         Ok(())
+    }
+
+    /// Maps in the frame pool of a client seen for the first time (its first frame pays one
+    /// `/proc/self/maps` read and an madvise; later frames find every page mapped).
+    fn map_in_new_client(&mut self, client_id: u64, payload: *const u8) {
+        if self.mapped_clients.contains(&client_id) {
+            return;
+        }
+        if self.mapped_clients.is_full() {
+            self.mapped_clients.remove(0);
+        }
+        let _ = self.mapped_clients.push(client_id);
+        if let Err(e) = populate_mapping_of(payload, false) {
+            log::debug!("frame pool of client {client_id:#x} not pre-faulted: {e}");
+        }
     }
 
     fn count(&mut self, header: &dfn_shm_result_header) {

@@ -34,6 +34,15 @@ fn client(name: &str) {
     }
 }
 
+/// Minor page faults of this process so far (getrusage).
+fn minor_page_faults() -> i64 {
+    // SAFETY: getrusage writes one rusage into the zeroed local.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: valid pointer to a local rusage.
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) };
+    usage.ru_minflt
+}
+
 fn main() {
     if let Ok(name) = std::env::var(ROLE) {
         client(&name);
@@ -53,11 +62,13 @@ fn main() {
     serve_until(&mut server, WARMUP);
     let after_warmup = server.memory_stats();
 
+    let faults_before = minor_page_faults();
     CountingAllocator::arm();
     serve_until(&mut server, WARMUP + 1_000);
     let at_1000 = server.memory_stats();
     serve_until(&mut server, WARMUP + FRAMES);
     let counts = CountingAllocator::disarm();
+    let faults = minor_page_faults() - faults_before;
     let at_end = server.memory_stats();
 
     assert!(child.wait().unwrap().success(), "the client process failed");
@@ -67,6 +78,7 @@ fn main() {
     println!("after 1000 frames: {at_1000:?}");
     println!("after {FRAMES} frames: {at_end:?}");
     println!("service stats: {stats:?}");
+    println!("minor page faults of this process over the {FRAMES} frames: {faults} (pools pre-faulted at start-up)");
     assert_eq!((stats.frames_ok, stats.frames_refused), (WARMUP + FRAMES, 0));
     assert_eq!(counts.allocs, 0, "the service loop called the system allocator");
     assert_eq!(counts.frees, 0, "the service loop freed into the system allocator");

@@ -193,7 +193,8 @@ fn c_frame_loop_heap_allocations_do_not_grow_with_frames_under_valgrind() {
     const K: u32 = 30;
     // Per run: valgrind's heap counts right before and right after the frame loop (the
     // program asks memcheck for them), the whole run's "total heap usage", the footprint.
-    let runs: Vec<([(u64, u64); 2], (u64, u64), String)> = [K, 2 * K]
+    type Run = ([(u64, u64); 2], (u64, u64), String);
+    let runs: Vec<Run> = [K, 2 * K]
         .iter()
         .map(|frames| {
             let prefix = dir.path().join(format!("heap{frames}"));

@@ -16,7 +16,7 @@
 use std::mem::MaybeUninit;
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -25,6 +25,7 @@ use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 
 use crate::clock::monotonic_us;
+use crate::prefault::populate_mapping_of;
 use crate::protocol::{
     dfn_shm_frame_header, dfn_shm_result_header, FrameLayout, DFN_DEPTH_F32, DFN_DEPTH_U16, DFN_RGB8,
     DFN_SHM_PROTOCOL_VERSION,
@@ -103,6 +104,12 @@ pub enum ClientError {
         written: &'static str,
         /// `DFN_DEPTH_*` configured.
         configured: u32,
+    },
+    /// A signal (SIGINT, SIGTERM) interrupted the wait; the result may still come.
+    #[error("waiting for the result of frame {seq} was interrupted by a signal")]
+    Interrupted {
+        /// The frame waited for.
+        seq: u64,
     },
     /// No result for the frame arrived within the timeout (the frame may have been replaced
     /// by a newer one: the latest frame wins, or the service is not running).
@@ -270,6 +277,15 @@ impl Client {
             .map_err(port_error("create results subscriber", name))?;
         let results_listener =
             services.results_event.listener_builder().create().map_err(port_error("create results listener", name))?;
+        // Map the whole frame pool in now, so that the camera's first frames do not fault.
+        match frames.loan_slice_uninit(layout.payload_bytes) {
+            Ok(mut slot) => {
+                if let Err(e) = populate_mapping_of(slot.payload_mut().as_ptr().cast::<u8>(), true) {
+                    log::warn!("frame pool not pre-faulted ({e}); its pages fault in on first use");
+                }
+            }
+            Err(e) => log::warn!("frame pool not pre-faulted (loan failed: {e:?})"),
+        }
         Ok(Self {
             config: config.clone(),
             layout,
@@ -356,9 +372,9 @@ impl Client {
         };
         edit(header);
         header.published_us = monotonic_us();
-        // SAFETY: iceoryx2 zero-fills every data segment when it creates it (shared memory is
-        // created with zero_memory), so each byte of a slot holds zero or an earlier frame's
-        // data — initialised memory; planes the caller did not write are sent as they were.
+        // SAFETY: the frame pool is a new POSIX shared-memory object, which the kernel
+        // zero-fills, so each byte of a slot holds zero or an earlier frame's data —
+        // initialised memory; planes the caller did not write are sent as they were.
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(transport("send a frame"))?;
         self.frames_notifier.notify().map_err(transport("notify the service"))?;
@@ -384,9 +400,11 @@ impl Client {
             if now >= deadline {
                 return Err(ClientError::Timeout { seq, timeout });
             }
-            self.results_listener
-                .timed_wait(|_| {}, Duration::from_micros(deadline - now))
-                .map_err(transport("wait for a result"))?;
+            match self.results_listener.timed_wait(|_| {}, Duration::from_micros(deadline - now)) {
+                Ok(_) => {}
+                Err(ListenerWaitError::InterruptSignal) => return Err(ClientError::Interrupted { seq }),
+                Err(e) => return Err(transport("wait for a result")(e)),
+            }
         }
     }
 }

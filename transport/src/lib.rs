@@ -5,7 +5,8 @@
 //! - [`services`]: service names and the QoS both ends open them with;
 //! - [`client`]: the client a flight stack links — loan a frame slot in shared memory, let the
 //!   camera write into it in place, publish, wait for the result with a timeout, read it;
-//! - [`clock`]: the monotonic clock both processes stamp latency with.
+//! - [`clock`]: the monotonic clock both processes stamp latency with;
+//! - [`prefault`]: mapping shared-memory pools in at start-up.
 //!
 //! No engine here (no tract): a process that only talks to the service links iceoryx2 and
 //! this crate. All peers must be built with the same iceoryx2 version (pinned in the workspace).
@@ -14,6 +15,7 @@
 
 pub mod client;
 pub mod clock;
+pub mod prefault;
 pub mod protocol;
 pub mod services;
 
