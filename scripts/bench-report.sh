@@ -21,11 +21,15 @@ run=$(mktemp -d)
 trap 'rm -rf "$run"' EXIT
 "$bin/dfinenet" sim --out "$run/frames" --frames 16 --seed 77 --scene room --motion handheld \
   --sensor paper --intrinsics fr1 >/dev/null
-"$bin/latency" --api rust --pace flat --frames "$frames" --json "$run/latency_rust_flat.json"
-"$bin/latency" --api rust --pace camera --frames "$frames" --json "$run/latency_rust_camera.json"
-"$bin/latency" --api c --pace flat --frames "$frames" --json "$run/latency_c_flat.json"
-"$bin/latency" --api rust --pace flat --memory system --frames "$frames" --json "$run/latency_rust_flat_system.json"
-"$bin/transport" --frames "$frames" --json "$run/transport.json"
+# A run over its budget prints FAIL and exits 1; the report is still written (with the FAIL in
+# it) and this script then exits 1.
+verdict=0
+"$bin/latency" --api rust --pace flat --frames "$frames" --json "$run/latency_rust_flat.json" || verdict=1
+"$bin/latency" --api rust --pace camera --frames "$frames" --json "$run/latency_rust_camera.json" || verdict=1
+"$bin/latency" --api c --pace flat --frames "$frames" --json "$run/latency_c_flat.json" || verdict=1
+"$bin/latency" --api rust --pace flat --memory system --frames "$frames" --json "$run/latency_rust_flat_system.json" || verdict=1
+"$bin/transport" --frames "$frames" --json "$run/transport.json" || verdict=1
 "$python" benches/ort/side_by_side.py --depth models/dfinenet-rt/depth.onnx --pose models/dfinenet-rt/pose.onnx \
   --frames-dir "$run/frames" --frames "$frames" --json "$run/ort.json"
 "$python" benches/ort/report.py "$run" benches/report
+exit "$verdict"

@@ -1,7 +1,8 @@
-//! The C client: tests/c/dfinenet_client.c, built against libdfinenet.a, publishes the
-//! reference frames through `dfn_client_*` to a running `dfinenet-service`; every result must
-//! equal the in-process engine's for the same frames. And kill -9 of such a client mid-stream:
-//! the service serves the next client.
+//! The C client: tests/c/dfinenet_client.c, built against libdfinenet.a as C11, as C++17 and
+//! under ASan + UBSan, and run under valgrind, publishes the reference frames through
+//! `dfn_client_*` to a running `dfinenet-service`; every result must equal the in-process
+//! engine's for the same frames. And kill -9 of such a client mid-stream: the service serves
+//! the next client.
 
 mod common;
 
@@ -20,7 +21,7 @@ use dfinenet_transport::protocol::dfn_shm_result_header;
 #[global_allocator]
 static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
 
-fn client_program(dir: &Path) -> PathBuf {
+fn c_client_program(dir: &Path) -> PathBuf {
     let exe = dir.join("dfinenet_client");
     compile("gcc", "c11", &["dfinenet_client.c"], &[], &exe, &static_library());
     exe
@@ -48,23 +49,15 @@ fn client_args(service: &str, n: usize, out: &str) -> Vec<String> {
     ]
 }
 
-#[test]
-fn a_c_client_gets_what_the_in_process_engine_computes() {
-    let name = unique_name("c-client");
-    let _service = ServiceProcess::start(&name);
-    let dir = tempfile::tempdir().unwrap();
-    let exe = client_program(dir.path());
-    let out = dir.path().join("results.bin");
-    const N: usize = 8;
-    run(Command::new(&exe).args(client_args(&name, N, out.to_str().unwrap())));
-
+/// Checks what one run of the C program wrote against the in-process engine, frame by frame.
+fn check_against_engine(out: &Path, frames: usize) {
     let r = Reference::load();
     let mut engine = fixture_engine();
     let (w, h) = engine.depth_size();
     let n = (w * h) as usize;
-    let bytes = std::fs::read(&out).unwrap();
+    let bytes = std::fs::read(out).unwrap();
     let per_frame = 4 * n + std::mem::size_of::<dfn_shm_result_header>();
-    assert_eq!(bytes.len(), N * per_frame, "one depth map and header per frame");
+    assert_eq!(bytes.len(), frames * per_frame, "one depth map and header per frame");
     for (k, chunk) in bytes.chunks_exact(per_frame).enumerate() {
         let depth: Vec<f32> =
             chunk[..4 * n].chunks_exact(4).map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]])).collect();
@@ -83,11 +76,42 @@ fn a_c_client_gets_what_the_in_process_engine_computes() {
 }
 
 #[test]
+fn a_c_client_gets_what_the_in_process_engine_computes() {
+    let name = unique_name("c-client");
+    let _service = ServiceProcess::start(&name);
+    let dir = tempfile::tempdir().unwrap();
+    let lib = static_library();
+    // (compiler, standard, extra flags): C11, the same source as C++17, C11 under ASan + UBSan
+    let variants: [(&str, &str, &[&str]); 3] = [
+        ("gcc", "c11", &[]),
+        ("g++", "c++17", &[]),
+        ("gcc", "c11", &["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all", "-g"]),
+    ];
+    const N: usize = 8;
+    for (i, (compiler, std, extra)) in variants.iter().enumerate() {
+        let exe = dir.path().join(format!("client_{i}"));
+        compile(compiler, std, &["dfinenet_client.c"], extra, &exe, &lib);
+        let out = dir.path().join(format!("results_{i}.bin"));
+        run(Command::new(&exe)
+            .args(client_args(&name, N, out.to_str().unwrap()))
+            .env("ASAN_OPTIONS", "detect_leaks=1:abort_on_error=0"));
+        check_against_engine(&out, N);
+    }
+    // valgrind: any memory error or definite/indirect leak fails the run
+    let out = dir.path().join("results_valgrind.bin");
+    run(Command::new("valgrind")
+        .args(["--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect", "--quiet"])
+        .arg(dir.path().join("client_0"))
+        .args(client_args(&name, 3, out.to_str().unwrap())));
+    check_against_engine(&out, 3);
+}
+
+#[test]
 fn kill_9_of_a_client_mid_stream_and_the_service_serves_the_next_one() {
     let name = unique_name("c-client-kill");
     let service = ServiceProcess::start(&name);
     let dir = tempfile::tempdir().unwrap();
-    let exe = client_program(dir.path());
+    let exe = c_client_program(dir.path());
     let mut victim =
         Command::new(&exe).args(client_args(&name, 1_000_000, "-")).stdout(Stdio::piped()).spawn().unwrap();
     let mut lines = BufReader::new(victim.stdout.take().unwrap()).lines();

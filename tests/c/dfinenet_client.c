@@ -20,22 +20,28 @@
 #include <string.h>
 #include <time.h>
 
+#ifdef __cplusplus
+#define STATIC_ASSERT static_assert
+#else
+#define STATIC_ASSERT _Static_assert
+#endif
+
 /* The shared-memory layout; the Rust side asserts the same (transport/src/protocol.rs). */
-_Static_assert(sizeof(dfn_shm_frame_header) == 128, "frame header layout");
-_Static_assert(offsetof(dfn_shm_frame_header, width) == 40, "frame header layout");
-_Static_assert(offsetof(dfn_shm_frame_header, depth_format) == 80, "frame header layout");
-_Static_assert(offsetof(dfn_shm_frame_header, fx_px) == 88, "frame header layout");
-_Static_assert(sizeof(dfn_shm_result_header) == 768, "result header layout");
-_Static_assert(offsetof(dfn_shm_result_header, result) == 64, "result header layout");
-_Static_assert(offsetof(dfn_shm_result_header, error) == 512, "result header layout");
-_Static_assert(sizeof(dfn_frame_result) == 448, "dfn_frame_result layout");
-_Static_assert(sizeof(dfn_timings) == 20, "dfn_timings layout");
+STATIC_ASSERT(sizeof(dfn_shm_frame_header) == 128, "frame header layout");
+STATIC_ASSERT(offsetof(dfn_shm_frame_header, width) == 40, "frame header layout");
+STATIC_ASSERT(offsetof(dfn_shm_frame_header, depth_format) == 80, "frame header layout");
+STATIC_ASSERT(offsetof(dfn_shm_frame_header, fx_px) == 88, "frame header layout");
+STATIC_ASSERT(sizeof(dfn_shm_result_header) == 768, "result header layout");
+STATIC_ASSERT(offsetof(dfn_shm_result_header, result) == 64, "result header layout");
+STATIC_ASSERT(offsetof(dfn_shm_result_header, error) == 512, "result header layout");
+STATIC_ASSERT(sizeof(dfn_frame_result) == 448, "dfn_frame_result layout");
+STATIC_ASSERT(sizeof(dfn_timings) == 20, "dfn_timings layout");
 /* The client's own structs (ffi/src/client.rs). */
-_Static_assert(sizeof(dfn_client_config) == 32, "dfn_client_config layout");
-_Static_assert(sizeof(dfn_frame_slot) == 64, "dfn_frame_slot layout");
-_Static_assert(sizeof(dfn_client_frame_info) == 48, "dfn_client_frame_info layout");
-_Static_assert(sizeof(dfn_client_result) == 32, "dfn_client_result layout");
-_Static_assert(DFN_SHM_ERROR_LEN == 256, "error text length");
+STATIC_ASSERT(sizeof(dfn_client_config) == 32, "dfn_client_config layout");
+STATIC_ASSERT(sizeof(dfn_frame_slot) == 64, "dfn_frame_slot layout");
+STATIC_ASSERT(sizeof(dfn_client_frame_info) == 48, "dfn_client_frame_info layout");
+STATIC_ASSERT(sizeof(dfn_client_result) == 32, "dfn_client_result layout");
+STATIC_ASSERT(DFN_SHM_ERROR_LEN == 256, "error text length");
 
 static int failures = 0;
 #define CHECK(cond)                                                                  \
