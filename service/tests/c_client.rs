@@ -77,8 +77,6 @@ fn check_against_engine(out: &Path, frames: usize) {
 
 #[test]
 fn a_c_client_gets_what_the_in_process_engine_computes() {
-    let name = unique_name("c-client");
-    let _service = ServiceProcess::start(&name);
     let dir = tempfile::tempdir().unwrap();
     let lib = static_library();
     // (compiler, standard, extra flags): C11, the same source as C++17, C11 under ASan + UBSan
@@ -88,7 +86,10 @@ fn a_c_client_gets_what_the_in_process_engine_computes() {
         ("gcc", "c11", &["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all", "-g"]),
     ];
     const N: usize = 8;
+    // A service per run: a second client would continue the first one's trajectory and seq.
     for (i, (compiler, std, extra)) in variants.iter().enumerate() {
+        let name = unique_name(&format!("c-client-{i}"));
+        let _service = ServiceProcess::start(&name);
         let exe = dir.path().join(format!("client_{i}"));
         compile(compiler, std, &["dfinenet_client.c"], extra, &exe, &lib);
         let out = dir.path().join(format!("results_{i}.bin"));
@@ -98,6 +99,8 @@ fn a_c_client_gets_what_the_in_process_engine_computes() {
         check_against_engine(&out, N);
     }
     // valgrind: any memory error or definite/indirect leak fails the run
+    let name = unique_name("c-client-valgrind");
+    let _service = ServiceProcess::start(&name);
     let out = dir.path().join("results_valgrind.bin");
     run(Command::new("valgrind")
         .args(["--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect", "--quiet"])
