@@ -10,7 +10,7 @@
 use std::mem::MaybeUninit;
 use std::time::Duration;
 
-use dfinenet_ffi::{c_frame_result, status_of};
+use dfinenet_ffi::{c_frame_result, status_of, DFN_STATUS_OUT_OF_FIXED_MEMORY};
 use dfinenet_runtime::memory::{self, FixedScope, MemoryStats};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, EngineError, ModelSource};
 use dfinenet_transport::clock::monotonic_us;
@@ -193,6 +193,7 @@ impl Server {
     /// Runs the engine on one frame sample in place and publishes its result.
     fn answer(&mut self, sample: &Sample<Ipc, [u8], dfn_shm_frame_header>) -> Result<(), ServerError> {
         let received_us = monotonic_us();
+        let overflows_before = memory::overflow_count();
         let h = *sample.user_header();
         let mut out = self.results.loan_slice_uninit(self.depth_len()).map_err(transport("loan a result"))?;
         let mut header = dfn_shm_result_header {
@@ -235,6 +236,12 @@ impl Server {
                         }
                     }
                 }
+            }
+            // The engine fails its own frame when the arena overflows; iceoryx2's loan above
+            // allocates too, outside the engine: nothing may fall back silently (design §8).
+            if self.fixed_memory && header.status == 0 && memory::overflow_count() > overflows_before {
+                header.status = DFN_STATUS_OUT_OF_FIXED_MEMORY;
+                write_error(&mut header.error, format_args!("the fixed-memory arena is full; raise memory_budget_mib"));
             }
             if header.status != 0 {
                 depth.fill(0.0);
