@@ -9,7 +9,8 @@ use std::time::Duration;
 use dfinenet_transport::protocol::dfn_shm_result_header;
 use dfinenet_transport::{Client, ClientConfig, ClientError, FrameInfo, FrameSlot, ResultSample};
 
-use crate::message::{copy_message, set_message, Message};
+use crate::handle::{create, destroy, VersionedConfig};
+use crate::message::{copy_last_error, set_message, Message};
 use crate::status::*;
 use crate::types::*;
 
@@ -232,51 +233,27 @@ pub unsafe extern "C" fn dfn_client_new(
     error_buf: *mut c_char,
     error_buf_len: usize,
 ) -> dfn_status {
-    let fail = |status: dfn_status, msg: &str| {
-        // SAFETY: per the contract on error_buf.
-        unsafe { copy_message(msg, error_buf, error_buf_len) };
-        status
-    };
-    if config.is_null() || out_client.is_null() {
-        return fail(DFN_STATUS_NULL_ARGUMENT, "config or out_client is NULL");
+    // SAFETY: per the contract above.
+    unsafe {
+        create(config, out_client, error_buf, error_buf_len, "client", |c: dfn_client_config| {
+            if c.service_name.is_null() {
+                return Err((DFN_STATUS_NULL_ARGUMENT, "config.service_name is NULL".into()));
+            }
+            // SAFETY: NUL-terminated per the contract.
+            let name = CStr::from_ptr(c.service_name)
+                .to_str()
+                .map_err(|_| (DFN_STATUS_INVALID_ARGUMENT, "config.service_name is not UTF-8".to_string()))?;
+            let client = Client::connect(&ClientConfig::new(name, c.width, c.height, c.depth_format))
+                .map_err(|e| (status_of_client(&e), e.to_string()))?;
+            Ok(dfn_client { client, slot: None, result: None, last_error: Message::new(), poisoned: false })
+        })
     }
-    let result = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: non-null; read the size before the rest.
-        let size = unsafe { std::ptr::addr_of!((*config).struct_size).read() };
-        if size as usize != std::mem::size_of::<dfn_client_config>() {
-            return Err((
-                DFN_STATUS_ABI_MISMATCH,
-                "config.struct_size does not match; call dfn_client_config_init".into(),
-            ));
-        }
-        // SAFETY: the size matches: a whole dfn_client_config is readable.
-        let c = unsafe { config.read() };
-        if c.abi_version != DFN_ABI_VERSION {
-            return Err((
-                DFN_STATUS_ABI_MISMATCH,
-                format!("config.abi_version is {}, this library implements {DFN_ABI_VERSION}", c.abi_version),
-            ));
-        }
-        if c.service_name.is_null() {
-            return Err((DFN_STATUS_NULL_ARGUMENT, "config.service_name is NULL".into()));
-        }
-        // SAFETY: NUL-terminated per the contract.
-        let name = unsafe { CStr::from_ptr(c.service_name) }
-            .to_str()
-            .map_err(|_| (DFN_STATUS_INVALID_ARGUMENT, "config.service_name is not UTF-8".to_string()))?;
-        Client::connect(&ClientConfig::new(name, c.width, c.height, c.depth_format))
-            .map_err(|e| (status_of_client(&e), e.to_string()))
-    }));
-    match result {
-        Ok(Ok(client)) => {
-            let handle =
-                Box::new(dfn_client { client, slot: None, result: None, last_error: Message::new(), poisoned: false });
-            // SAFETY: non-null and writable per the contract.
-            unsafe { out_client.write(Box::into_raw(handle)) };
-            DFN_STATUS_OK
-        }
-        Ok(Err((status, msg))) => fail(status, &msg),
-        Err(_) => fail(DFN_STATUS_PANIC, "a Rust panic was caught while connecting"),
+}
+
+impl VersionedConfig for dfn_client_config {
+    const INIT: &'static str = "dfn_client_config_init";
+    fn abi_version(&self) -> u32 {
+        self.abi_version
     }
 }
 
@@ -288,12 +265,8 @@ pub unsafe extern "C" fn dfn_client_new(
 /// Real time: NOT real-time (unmaps shared memory, frees).
 #[no_mangle]
 pub unsafe extern "C" fn dfn_client_free(client: *mut dfn_client) {
-    if client.is_null() {
-        return;
-    }
-    // SAFETY: a live handle from Box::into_raw, freed once.
-    let handle = unsafe { Box::from_raw(client) };
-    let _ = catch_unwind(AssertUnwindSafe(move || drop(handle)));
+    // SAFETY: per the contract above.
+    unsafe { destroy(client) }
 }
 
 /// Loans a frame slot in shared memory and describes where to write RGB and depth.
@@ -466,18 +439,7 @@ pub unsafe extern "C" fn dfn_client_last_error(
     if client.is_null() || buf.is_null() || out_len.is_null() {
         return DFN_STATUS_NULL_ARGUMENT;
     }
-    catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: a live handle per the contract; only read.
-        let msg = unsafe { &(*client).last_error };
-        if msg.len() + 1 > buf_len {
-            return DFN_STATUS_BUFFER_TOO_SMALL;
-        }
-        // SAFETY: buf_len ≥ len + 1 writable bytes; out_len writable.
-        unsafe {
-            copy_message(msg, buf, buf_len);
-            out_len.write(msg.len());
-        }
-        DFN_STATUS_OK
-    }))
-    .unwrap_or(DFN_STATUS_PANIC)
+    // SAFETY: a live handle (only read), and buf/out_len valid, per the contract.
+    catch_unwind(AssertUnwindSafe(|| unsafe { copy_last_error(&(*client).last_error, buf, buf_len, out_len) }))
+        .unwrap_or(DFN_STATUS_PANIC)
 }

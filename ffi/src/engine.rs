@@ -7,7 +7,8 @@ use dfinenet_runtime::{
     DepthOut, DepthPixels, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth,
 };
 
-use crate::message::{copy_message, set_message};
+use crate::handle::{create, destroy, VersionedConfig};
+use crate::message::{copy_last_error, set_message};
 use crate::status::*;
 use crate::types::*;
 
@@ -141,72 +142,43 @@ pub unsafe extern "C" fn dfn_engine_new(
     error_buf: *mut c_char,
     error_buf_len: usize,
 ) -> dfn_status {
-    let fail = |status: dfn_status, msg: &str| {
-        // SAFETY: per the contract on error_buf.
-        unsafe { copy_message(msg, error_buf, error_buf_len) };
-        status
-    };
-    if config.is_null() {
-        return fail(DFN_STATUS_NULL_ARGUMENT, "config is NULL");
-    }
-    if out_engine.is_null() {
-        return fail(DFN_STATUS_NULL_ARGUMENT, "out_engine is NULL");
-    }
-    let result = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: non-null; the caller guarantees a readable dfn_config. Read the size first.
-        let size = unsafe { std::ptr::addr_of!((*config).struct_size).read() };
-        if size as usize != std::mem::size_of::<dfn_config>() {
-            return Err((
-                DFN_STATUS_ABI_MISMATCH,
-                format!(
-                    "config.struct_size is {size}, this library's dfn_config is {}; call dfn_config_init",
-                    std::mem::size_of::<dfn_config>()
-                ),
-            ));
-        }
-        // SAFETY: the size matches: a whole dfn_config is readable.
-        let c = unsafe { config.read() };
-        if c.abi_version != DFN_ABI_VERSION {
-            return Err((
-                DFN_STATUS_ABI_MISMATCH,
-                format!("config.abi_version is {}, this library implements {DFN_ABI_VERSION}", c.abi_version),
-            ));
-        }
-        if c.pin_workers > 1 || c.require_valid_depth > 1 {
-            return Err((DFN_STATUS_INVALID_ARGUMENT, "pin_workers and require_valid_depth must be 0 or 1".into()));
-        }
-        // SAFETY: per the contract on the config's strings and buffers.
-        let depth = unsafe { model_source(c.depth_model_path, c.depth_model_data, c.depth_model_len, "depth")? };
-        // SAFETY: as above.
-        let pose = unsafe { model_source(c.pose_model_path, c.pose_model_data, c.pose_model_len, "pose")? };
-        let mut config = EngineConfig::new(depth, pose);
-        config.pin_workers = c.pin_workers == 1;
-        config.require_valid_depth = c.require_valid_depth == 1;
-        config.max_frame_gap_us = (c.max_frame_gap_us > 0).then_some(c.max_frame_gap_us);
-        config.memory_budget_bytes = match usize::try_from(c.memory_budget_bytes) {
-            Ok(0) => None,
-            Ok(n) => Some(n),
-            Err(_) => {
-                return Err((DFN_STATUS_INVALID_ARGUMENT, "memory_budget_bytes does not fit this platform".into()))
+    // SAFETY: per the contract above.
+    unsafe {
+        create(config, out_engine, error_buf, error_buf_len, "engine", |c: dfn_config| {
+            if c.pin_workers > 1 || c.require_valid_depth > 1 {
+                return Err((DFN_STATUS_INVALID_ARGUMENT, "pin_workers and require_valid_depth must be 0 or 1".into()));
             }
-        };
-        Engine::new(config).map_err(|e| (status_of(&e), e.to_string()))
-    }));
-    match result {
-        Ok(Ok(engine)) => {
-            let handle = Box::new(dfn_engine {
+            // SAFETY: per the contract on the config's strings and buffers.
+            let depth = model_source(c.depth_model_path, c.depth_model_data, c.depth_model_len, "depth")?;
+            // SAFETY: as above.
+            let pose = model_source(c.pose_model_path, c.pose_model_data, c.pose_model_len, "pose")?;
+            let mut config = EngineConfig::new(depth, pose);
+            config.pin_workers = c.pin_workers == 1;
+            config.require_valid_depth = c.require_valid_depth == 1;
+            config.max_frame_gap_us = (c.max_frame_gap_us > 0).then_some(c.max_frame_gap_us);
+            config.memory_budget_bytes = match usize::try_from(c.memory_budget_bytes) {
+                Ok(0) => None,
+                Ok(n) => Some(n),
+                Err(_) => {
+                    return Err((DFN_STATUS_INVALID_ARGUMENT, "memory_budget_bytes does not fit this platform".into()))
+                }
+            };
+            let engine = Engine::new(config).map_err(|e| (status_of(&e), e.to_string()))?;
+            Ok(dfn_engine {
                 engine,
                 last_error: heapless::String::new(),
                 poisoned: false,
                 #[cfg(test)]
                 panic_on_next_call: false,
-            });
-            // SAFETY: non-null and writable per the contract.
-            unsafe { out_engine.write(Box::into_raw(handle)) };
-            DFN_STATUS_OK
-        }
-        Ok(Err((status, msg))) => fail(status, &msg),
-        Err(_) => fail(DFN_STATUS_PANIC, "a Rust panic was caught while creating the engine"),
+            })
+        })
+    }
+}
+
+impl VersionedConfig for dfn_config {
+    const INIT: &'static str = "dfn_config_init";
+    fn abi_version(&self) -> u32 {
+        self.abi_version
     }
 }
 
@@ -218,12 +190,8 @@ pub unsafe extern "C" fn dfn_engine_new(
 /// Real time: NOT real-time (joins threads, frees memory).
 #[no_mangle]
 pub unsafe extern "C" fn dfn_engine_free(engine: *mut dfn_engine) {
-    if engine.is_null() {
-        return;
-    }
-    // SAFETY: a live handle from Box::into_raw, freed once.
-    let handle = unsafe { Box::from_raw(engine) };
-    let _ = catch_unwind(AssertUnwindSafe(move || drop(handle)));
+    // SAFETY: per the contract above.
+    unsafe { destroy(engine) }
 }
 
 /// The depth output resolution W×H (the length `dfn_depth_out.model_res` must have is W·H).
@@ -430,20 +398,9 @@ pub unsafe extern "C" fn dfn_engine_last_error(
     if engine.is_null() || buf.is_null() || out_len.is_null() {
         return DFN_STATUS_NULL_ARGUMENT;
     }
-    catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: a live handle per the contract; only read.
-        let msg = unsafe { &(*engine).last_error };
-        if msg.len() + 1 > buf_len {
-            return DFN_STATUS_BUFFER_TOO_SMALL;
-        }
-        // SAFETY: buf_len ≥ len + 1 writable bytes; out_len writable.
-        unsafe {
-            copy_message(msg, buf, buf_len);
-            out_len.write(msg.len());
-        }
-        DFN_STATUS_OK
-    }))
-    .unwrap_or(DFN_STATUS_PANIC)
+    // SAFETY: a live handle (only read), and buf/out_len valid, per the contract.
+    catch_unwind(AssertUnwindSafe(|| unsafe { copy_last_error(&(*engine).last_error, buf, buf_len, out_len) }))
+        .unwrap_or(DFN_STATUS_PANIC)
 }
 
 #[cfg(test)]

@@ -11,6 +11,7 @@
 
 mod client;
 mod engine;
+mod handle;
 mod memory;
 mod message;
 mod status;

@@ -4,6 +4,7 @@
 use std::ffi::c_char;
 use std::fmt::Write as _;
 
+use crate::status::{dfn_status, DFN_STATUS_BUFFER_TOO_SMALL, DFN_STATUS_OK};
 use crate::types::DFN_ERROR_MAX_LEN;
 
 /// The message a handle keeps of its last failed call.
@@ -43,6 +44,28 @@ pub(crate) unsafe fn copy_message(msg: &str, buf: *mut c_char, len: usize) {
         std::ptr::copy_nonoverlapping(msg.as_ptr(), buf.cast::<u8>(), n);
         *buf.add(n) = 0;
     }
+}
+
+/// The body of every `dfn_*_last_error`: copies `msg` and its NUL into `buf` and its length
+/// into `*out_len`, or returns `DFN_STATUS_BUFFER_TOO_SMALL` writing nothing.
+///
+/// # Safety
+/// `buf` is valid for `buf_len` bytes and `out_len` writable (both checked non-NULL by the caller).
+pub(crate) unsafe fn copy_last_error(
+    msg: &Message,
+    buf: *mut c_char,
+    buf_len: usize,
+    out_len: *mut usize,
+) -> dfn_status {
+    if msg.len() + 1 > buf_len {
+        return DFN_STATUS_BUFFER_TOO_SMALL;
+    }
+    // SAFETY: buf_len ≥ len + 1 writable bytes; out_len writable (the caller's contract).
+    unsafe {
+        copy_message(msg, buf, buf_len);
+        out_len.write(msg.len());
+    }
+    DFN_STATUS_OK
 }
 
 #[cfg(test)]

@@ -13,18 +13,13 @@
 #define _POSIX_C_SOURCE 199309L
 
 #include "dfinenet.h"
+#include "test_support.h"
 
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
-
-#ifdef __cplusplus
-#define STATIC_ASSERT static_assert
-#else
-#define STATIC_ASSERT _Static_assert
-#endif
 
 /* The shared-memory layout; the Rust side asserts the same (transport/src/protocol.rs). */
 STATIC_ASSERT(sizeof(dfn_shm_frame_header) == 128, "frame header layout");
@@ -42,35 +37,6 @@ STATIC_ASSERT(sizeof(dfn_frame_slot) == 64, "dfn_frame_slot layout");
 STATIC_ASSERT(sizeof(dfn_client_frame_info) == 48, "dfn_client_frame_info layout");
 STATIC_ASSERT(sizeof(dfn_client_result) == 32, "dfn_client_result layout");
 STATIC_ASSERT(DFN_SHM_ERROR_LEN == 256, "error text length");
-
-static int failures = 0;
-#define CHECK(cond)                                                                  \
-    do {                                                                             \
-        if (!(cond)) {                                                               \
-            fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #cond); \
-            failures++;                                                              \
-        }                                                                            \
-    } while (0)
-#define EXPECT(call, status) CHECK((call) == (status))
-
-static void *read_file(const char *path, size_t *len) {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        fprintf(stderr, "cannot open %s\n", path);
-        exit(2);
-    }
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    void *buf = malloc((size_t)n);
-    if (!buf || fread(buf, 1, (size_t)n, f) != (size_t)n) {
-        fprintf(stderr, "cannot read %s\n", path);
-        exit(2);
-    }
-    fclose(f);
-    *len = (size_t)n;
-    return buf;
-}
 
 static void sleep_ms(long ms) {
     struct timespec ts = {ms / 1000, (ms % 1000) * 1000000L};

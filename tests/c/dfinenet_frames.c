@@ -12,6 +12,7 @@
  * prints: "frames N high_water BYTES overflows COUNT"
  */
 #include "dfinenet.h"
+#include "test_support.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -25,24 +26,6 @@ static void dump_heap_tree(const char *prefix, const char *phase) {
     VALGRIND_MONITOR_COMMAND(command);
 }
 
-static void *read_file(const char *path) {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        fprintf(stderr, "cannot open %s\n", path);
-        exit(2);
-    }
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    void *buf = malloc((size_t)n);
-    if (!buf || fread(buf, 1, (size_t)n, f) != (size_t)n) {
-        fprintf(stderr, "cannot read %s\n", path);
-        exit(2);
-    }
-    fclose(f);
-    return buf;
-}
-
 int main(int argc, char **argv) {
     if (argc != 11 && argc != 12) {
         fprintf(stderr, "usage: %s DEPTH POSE W H SCALE RGB0 DEPTH0 RGB1 DEPTH1 N [XTREE]\n", argv[0]);
@@ -50,8 +33,8 @@ int main(int argc, char **argv) {
     }
     uint32_t w = (uint32_t)atoi(argv[3]), h = (uint32_t)atoi(argv[4]);
     float scale = (float)atof(argv[5]);
-    void *rgb[2] = {read_file(argv[6]), read_file(argv[8])};
-    void *depth[2] = {read_file(argv[7]), read_file(argv[9])};
+    void *rgb[2] = {read_file(argv[6], NULL), read_file(argv[8], NULL)};
+    void *depth[2] = {read_file(argv[7], NULL), read_file(argv[9], NULL)};
     long frames = atol(argv[10]);
     const char *xtree = argc == 12 ? argv[11] : NULL;
 
@@ -104,5 +87,5 @@ int main(int argc, char **argv) {
         free(rgb[i]);
         free(depth[i]);
     }
-    return 0;
+    return failures ? 1 : 0;
 }

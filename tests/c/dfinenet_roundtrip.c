@@ -8,16 +8,12 @@
  * Every function's NULL / invalid / too-small paths are checked on the way.
  */
 #include "dfinenet.h"
+#include "test_support.h"
 
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#ifdef __cplusplus
-#define STATIC_ASSERT static_assert
-#else
-#define STATIC_ASSERT _Static_assert
-#endif
 
 /* Layout the Rust side asserts too (ffi/src/types.rs). */
 STATIC_ASSERT(sizeof(dfn_config) == 80, "dfn_config layout");
@@ -29,34 +25,7 @@ STATIC_ASSERT(sizeof(dfn_frame_result) == 448, "dfn_frame_result layout");
 STATIC_ASSERT(DFN_VERSION_NUMBER == DFN_VERSION_MAJOR * 10000 + DFN_VERSION_MINOR * 100 + DFN_VERSION_PATCH,
               "composite version macro");
 
-static int failures = 0;
-#define CHECK(cond)                                                              \
-    do {                                                                         \
-        if (!(cond)) {                                                           \
-            fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #cond); \
-            failures++;                                                          \
-        }                                                                        \
-    } while (0)
-#define EXPECT(call, status) CHECK((call) == (status))
 
-static void *read_file(const char *path, size_t *len) {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        fprintf(stderr, "cannot open %s\n", path);
-        exit(2);
-    }
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    void *buf = malloc((size_t)n);
-    if (!buf || fread(buf, 1, (size_t)n, f) != (size_t)n) {
-        fprintf(stderr, "cannot read %s\n", path);
-        exit(2);
-    }
-    fclose(f);
-    *len = (size_t)n;
-    return buf;
-}
 
 static void check_bad_arguments(dfn_engine *engine, const dfn_frame *good, float *depth, size_t n) {
     dfn_frame_result result;
