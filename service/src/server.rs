@@ -18,6 +18,7 @@ use dfinenet_transport::iceoryx2::port::listener::{Listener, ListenerWaitError};
 use dfinenet_transport::iceoryx2::port::notifier::Notifier;
 use dfinenet_transport::iceoryx2::port::publisher::Publisher;
 use dfinenet_transport::iceoryx2::port::subscriber::Subscriber;
+use dfinenet_transport::iceoryx2::port::update_connections::UpdateConnections;
 use dfinenet_transport::iceoryx2::prelude::*;
 use dfinenet_transport::iceoryx2::sample::Sample;
 use dfinenet_transport::prefault::populate_mapping_of;
@@ -25,7 +26,9 @@ use dfinenet_transport::protocol::{
     dfn_frame_result, dfn_shm_frame_header, dfn_shm_result_header, write_error, DFN_SHM_ERROR_LEN,
     DFN_SHM_PROTOCOL_VERSION,
 };
-use dfinenet_transport::services::{node, port_error, Capacity, Ipc, ServiceError, Services, FRAME_BUFFER};
+use dfinenet_transport::services::{
+    node, port_error, Capacity, Ipc, ServiceError, Services, EVENT_SUBSCRIBER_JOINED, FRAME_BUFFER,
+};
 
 use crate::config::ServiceConfig;
 use crate::frame_view::{frame_in, Limits};
@@ -176,7 +179,8 @@ impl Server {
     /// server stays usable.
     pub fn serve(&mut self, timeout: Duration) -> Result<u32, ServerError> {
         let _scope = self.fixed_memory.then(FixedScope::enter);
-        match self.frames_listener.timed_wait(|_| {}, timeout) {
+        let mut subscriber_joined = false;
+        match self.frames_listener.timed_wait(|e| subscriber_joined |= e.id == EVENT_SUBSCRIBER_JOINED, timeout) {
             Ok(_) => {}
             // SIGINT/SIGTERM woke the wait: not a failure; the caller checks for termination.
             Err(ListenerWaitError::InterruptSignal) => return Ok(0),
@@ -186,6 +190,11 @@ impl Server {
         while let Some(sample) = self.frames.receive().map_err(transport("receive a frame"))? {
             self.answer(&sample)?;
             answered += 1;
+        }
+        if subscriber_joined {
+            // Hand the history (the last result) to the newcomer and wake it.
+            self.results.update_connections().map_err(transport("update result connections"))?;
+            self.results_notifier.notify().map_err(transport("notify result subscribers"))?;
         }
         Ok(answered)
     }
@@ -320,6 +329,11 @@ impl Server {
             if let Err(e) = self.serve(tick) {
                 log::error!("{e}; going on");
                 std::thread::sleep(tick);
+            }
+            // New result subscribers get the history (the last result) now, not only when the
+            // next frame is answered.
+            if let Err(e) = self.results.update_connections() {
+                log::debug!("results: update_connections: {e:?}");
             }
             let now = monotonic_us();
             if now - last_housekeeping > 1_000_000 {

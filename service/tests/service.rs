@@ -201,3 +201,37 @@ fn a_camera_faster_than_the_engine_never_blocks_and_the_latest_frame_is_served()
     let last = client.wait_result(seqs[9], TIMEOUT).unwrap();
     assert_eq!(last.header().status, 0, "the latest frame is always served: {}", last.error());
 }
+
+#[test]
+fn observers_get_every_result_and_a_late_joiner_gets_the_last_one_at_once() {
+    let name = unique_name("observers");
+    let _service = ServiceProcess::start(&name);
+    let r = Reference::load();
+    let mut client = connect(&name);
+    let first = publish(&mut client, &r, 0);
+    assert_eq!(client.wait_result(first, TIMEOUT).unwrap().header().status, 0);
+    // Joining after that result was published: history 1 hands it over.
+    let mut planner = dfinenet_transport::Observer::connect(&name).unwrap();
+    let mut recorder = dfinenet_transport::Observer::connect(&name).unwrap();
+    for observer in [&mut planner, &mut recorder] {
+        let asked = Instant::now();
+        let got = observer.wait_next(TIMEOUT).unwrap();
+        // announced to the service, not picked up with the next frame or a timeout
+        assert!(asked.elapsed() < Duration::from_secs(1), "history took {:?}", asked.elapsed());
+        assert_eq!(
+            (got.header().client_id, got.header().frame_seq),
+            (client.id(), first),
+            "late joiner: the last result"
+        );
+    }
+    // Then every new result reaches every subscriber (fan-out), the client included.
+    for k in 1..4 {
+        let seq = publish(&mut client, &r, k);
+        let mine = client.wait_result(seq, TIMEOUT).unwrap();
+        for observer in [&mut planner, &mut recorder] {
+            let got = observer.wait_next(TIMEOUT).unwrap();
+            assert_eq!(got.header().frame_seq, seq);
+            assert_eq!(got.depth(), mine.depth());
+        }
+    }
+}

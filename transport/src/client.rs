@@ -16,21 +16,18 @@
 use std::mem::MaybeUninit;
 use std::time::Duration;
 
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 
 use crate::clock::monotonic_us;
 use crate::prefault::populate_mapping_of;
 use crate::protocol::{
-    dfn_shm_frame_header, dfn_shm_result_header, FrameLayout, DFN_DEPTH_F32, DFN_DEPTH_U16, DFN_RGB8,
-    DFN_SHM_PROTOCOL_VERSION,
+    dfn_shm_frame_header, FrameLayout, DFN_DEPTH_F32, DFN_DEPTH_U16, DFN_RGB8, DFN_SHM_PROTOCOL_VERSION,
 };
-use crate::services::{node, port_error, Ipc, ServiceError, Services, RESULT_BUFFER};
+use crate::results::{ResultSample, ResultsPort};
+use crate::services::{node, port_error, Ipc, ServiceError, Services, EVENT_FRAME_PUBLISHED};
 
 /// What a client publishes and where.
 #[derive(Debug, Clone, PartialEq)]
@@ -122,7 +119,7 @@ pub enum ClientError {
     },
 }
 
-fn transport<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> ClientError {
+pub(crate) fn transport<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> ClientError {
     move |e| {
         log::warn!("dfinenet client: {what} failed: {e:?}");
         ClientError::Transport { what, detail: "iceoryx2 refused it (its message is in the log)" }
@@ -147,8 +144,7 @@ pub struct Client {
     // Field order = drop order: ports before the services and the node.
     frames: Publisher<Ipc, [u8], dfn_shm_frame_header>,
     frames_notifier: Notifier<Ipc>,
-    results: Subscriber<Ipc, [f32], dfn_shm_result_header>,
-    results_listener: Listener<Ipc>,
+    results: ResultsPort,
     _services: Services,
     _node: Node<Ipc>,
 }
@@ -269,14 +265,7 @@ impl Client {
             .map_err(port_error("create frames publisher", name))?;
         let frames_notifier =
             services.frames_event.notifier_builder().create().map_err(port_error("create frames notifier", name))?;
-        let results = services
-            .results
-            .subscriber_builder()
-            .buffer_size(RESULT_BUFFER)
-            .create()
-            .map_err(port_error("create results subscriber", name))?;
-        let results_listener =
-            services.results_event.listener_builder().create().map_err(port_error("create results listener", name))?;
+        let results = ResultsPort::new(&services, name)?;
         // Map the whole frame pool in now, so that the camera's first frames do not fault.
         match frames.loan_slice_uninit(layout.payload_bytes) {
             Ok(mut slot) => {
@@ -294,7 +283,6 @@ impl Client {
             frames,
             frames_notifier,
             results,
-            results_listener,
             _services: services,
             _node: node,
         })
@@ -377,7 +365,9 @@ impl Client {
         // initialised memory; planes the caller did not write are sent as they were.
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(transport("send a frame"))?;
-        self.frames_notifier.notify().map_err(transport("notify the service"))?;
+        self.frames_notifier
+            .notify_with_custom_event_id(EVENT_FRAME_PUBLISHED)
+            .map_err(transport("notify the service"))?;
         Ok(seq)
     }
 
@@ -388,51 +378,7 @@ impl Client {
     /// [`ClientError::Timeout`] (the frame was superseded by a newer one, or the service is
     /// not running); [`ClientError::Transport`].
     pub fn wait_result(&mut self, seq: u64, timeout: Duration) -> Result<ResultSample, ClientError> {
-        let deadline = monotonic_us().saturating_add(u64::try_from(timeout.as_micros()).unwrap_or(u64::MAX));
-        loop {
-            while let Some(sample) = self.results.receive().map_err(transport("receive a result"))? {
-                let h = sample.user_header();
-                if h.client_id == self.client_id && h.frame_seq == seq {
-                    return Ok(ResultSample { sample });
-                }
-            }
-            let now = monotonic_us();
-            if now >= deadline {
-                return Err(ClientError::Timeout { seq, timeout });
-            }
-            match self.results_listener.timed_wait(|_| {}, Duration::from_micros(deadline - now)) {
-                Ok(_) => {}
-                Err(ListenerWaitError::InterruptSignal) => return Err(ClientError::Interrupted { seq }),
-                Err(e) => return Err(transport("wait for a result")(e)),
-            }
-        }
-    }
-}
-
-/// A result in shared memory, read in place; dropping it hands the sample back.
-#[derive(Debug)]
-pub struct ResultSample {
-    sample: Sample<Ipc, [f32], dfn_shm_result_header>,
-}
-
-impl ResultSample {
-    /// Status, poses, timings, clocks (see [`dfn_shm_result_header`]).
-    pub fn header(&self) -> &dfn_shm_result_header {
-        self.sample.user_header()
-    }
-
-    /// Depth in metres at model resolution, row-major (zeros when the status is an error).
-    pub fn depth(&self) -> &[f32] {
-        self.sample.payload()
-    }
-
-    /// The service's reason when the status is an error ("" otherwise).
-    pub fn error(&self) -> &str {
-        crate::protocol::error_text(&self.header().error)
-    }
-
-    /// µs from the frame's publish to now: the end-to-end latency as the client sees it.
-    pub fn end_to_end_us(&self) -> u64 {
-        monotonic_us().saturating_sub(self.header().frame_published_us)
+        let me = self.client_id;
+        self.results.wait_for(|h| h.client_id == me && h.frame_seq == seq, timeout, seq)
     }
 }

@@ -5,6 +5,7 @@
 //! - [`services`]: service names and the QoS both ends open them with;
 //! - [`client`]: the client a flight stack links — loan a frame slot in shared memory, let the
 //!   camera write into it in place, publish, wait for the result with a timeout, read it;
+//! - [`results`]: results read in place, and the [`Observer`] that only subscribes to them;
 //! - [`clock`]: the monotonic clock both processes stamp latency with;
 //! - [`prefault`]: mapping shared-memory pools in at start-up.
 //!
@@ -17,7 +18,9 @@ pub mod client;
 pub mod clock;
 pub mod prefault;
 pub mod protocol;
+pub mod results;
 pub mod services;
 
-pub use client::{Client, ClientConfig, ClientError, FrameInfo, FrameSlot, ResultSample};
+pub use client::{Client, ClientConfig, ClientError, FrameInfo, FrameSlot};
 pub use iceoryx2;
+pub use results::{Observer, ResultSample};

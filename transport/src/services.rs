@@ -41,6 +41,13 @@ impl Default for Capacity {
     }
 }
 
+/// Event on `<name>/frames`: a client published a frame (the notifiers' default id).
+pub const EVENT_FRAME_PUBLISHED: EventId = EventId::new(0);
+/// Event on `<name>/frames`: a results subscriber joined and waits for the history, which the
+/// service then hands over and announces at once (iceoryx2 delivers history only when the
+/// publisher updates its connections).
+pub const EVENT_SUBSCRIBER_JOINED: EventId = EventId::new(1);
+
 /// Frames a subscriber may hold unread per publisher: 1, so the newest overwrites the rest.
 pub const FRAME_BUFFER: usize = 1;
 /// Results a subscriber may hold unread: a client reads its result right after it arrives;
