@@ -7,10 +7,10 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Duration;
 
 use dfinenet_transport::protocol::dfn_shm_result_header;
-use dfinenet_transport::{Client, ClientConfig, ClientError, FrameInfo, FrameSlot, ResultSample};
+use dfinenet_transport::{Client, ClientConfig, ClientError, FrameInfo, FrameSlot, Observer, ResultSample};
 
 use crate::handle::{create, destroy, VersionedConfig};
-use crate::message::{copy_last_error, set_message, Message};
+use crate::message::{copy_last_error, copy_message, set_message, Message};
 use crate::status::*;
 use crate::types::*;
 
@@ -113,6 +113,16 @@ const _: () = {
     assert!(std::mem::size_of::<dfn_client_frame_info>() == 48);
     assert!(std::mem::size_of::<dfn_client_result>() == 32);
 };
+
+/// Pointers into a held result sample.
+fn result_view(r: &ResultSample) -> dfn_client_result {
+    dfn_client_result {
+        header: r.header(),
+        depth: r.depth().as_ptr(),
+        depth_len: r.depth().len(),
+        end_to_end_us: r.end_to_end_us(),
+    }
+}
 
 fn status_of_client(e: &ClientError) -> dfn_status {
     match e {
@@ -384,12 +394,7 @@ pub unsafe extern "C" fn dfn_client_wait_result(
         with_client(client, |h| {
             h.result = None;
             let r = h.client.wait_result(seq, Duration::from_micros(timeout_us)).map_err(client_failure)?;
-            let value = dfn_client_result {
-                header: r.header(),
-                depth: r.depth().as_ptr(),
-                depth_len: r.depth().len(),
-                end_to_end_us: r.end_to_end_us(),
-            };
+            let value = result_view(&r);
             h.result = Some(r);
             out_result.write(value);
             Ok(DFN_STATUS_OK)
@@ -441,5 +446,167 @@ pub unsafe extern "C" fn dfn_client_last_error(
     }
     // SAFETY: a live handle (only read), and buf/out_len valid, per the contract.
     catch_unwind(AssertUnwindSafe(|| unsafe { copy_last_error(&(*client).last_error, buf, buf_len, out_len) }))
+        .unwrap_or(DFN_STATUS_PANIC)
+}
+
+/// Opaque results-only subscriber of `dfinenet-service` (a planner, a recorder). Create with
+/// `dfn_observer_new`, destroy with `dfn_observer_free`; use from the creating thread only.
+pub struct dfn_observer {
+    observer: Observer,
+    result: Option<ResultSample>,
+    last_error: Message,
+    poisoned: bool,
+}
+
+/// Subscribes to the results of the service `service_name` (NUL-terminated).
+///
+/// # Safety
+/// `service_name` NULL or NUL-terminated; `out_observer` NULL or writable; `error_buf` NULL or
+/// valid for `error_buf_len` bytes.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_INVALID_ARGUMENT` (not UTF-8),
+/// `DFN_STATUS_SERVICE_UNAVAILABLE`, `DFN_STATUS_PANIC`; the reason goes to `error_buf`.
+///
+/// Real time: NOT real-time: maps shared memory, creates ports.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_observer_new(
+    service_name: *const c_char,
+    out_observer: *mut *mut dfn_observer,
+    error_buf: *mut c_char,
+    error_buf_len: usize,
+) -> dfn_status {
+    let fail = |status: dfn_status, msg: &str| {
+        // SAFETY: per the contract on error_buf.
+        unsafe { copy_message(msg, error_buf, error_buf_len) };
+        status
+    };
+    if service_name.is_null() || out_observer.is_null() {
+        return fail(DFN_STATUS_NULL_ARGUMENT, "service_name or out_observer is NULL");
+    }
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: NUL-terminated per the contract.
+        let name = unsafe { CStr::from_ptr(service_name) }
+            .to_str()
+            .map_err(|_| (DFN_STATUS_INVALID_ARGUMENT, "service_name is not UTF-8".to_string()))?;
+        Observer::connect(name).map_err(|e| (status_of_client(&e), e.to_string()))
+    }));
+    match result {
+        Ok(Ok(observer)) => {
+            let handle = dfn_observer { observer, result: None, last_error: Message::new(), poisoned: false };
+            // SAFETY: non-null and writable per the contract.
+            unsafe { out_observer.write(Box::into_raw(Box::new(handle))) };
+            DFN_STATUS_OK
+        }
+        Ok(Err((status, msg))) => fail(status, &msg),
+        Err(_) => fail(DFN_STATUS_PANIC, "a Rust panic was caught while connecting the observer"),
+    }
+}
+
+/// Unsubscribes and frees the observer (and a result it holds). NULL is a no-op.
+///
+/// # Safety
+/// `observer` NULL or a live handle, not used afterwards.
+///
+/// Real time: NOT real-time.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_observer_free(observer: *mut dfn_observer) {
+    // SAFETY: per the contract above.
+    unsafe { destroy(observer) }
+}
+
+/// Waits up to `timeout_us` for the next result of any client (right after `dfn_observer_new`:
+/// the last one published) and holds it in shared memory, releasing one held from before.
+///
+/// # Safety
+/// `observer` NULL or a live handle; `out_result` NULL or writable.
+///
+/// # Errors
+/// `DFN_STATUS_TIMEOUT` / `DFN_STATUS_INTERRUPTED` (> 0, `*out_result` untouched),
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
+///
+/// Real time: blocks at most `timeout_us` on a listener, no allocation.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_observer_wait_next(
+    observer: *mut dfn_observer,
+    timeout_us: u64,
+    out_result: *mut dfn_client_result,
+) -> dfn_status {
+    if observer.is_null() || out_result.is_null() {
+        return DFN_STATUS_NULL_ARGUMENT;
+    }
+    // SAFETY: non-null and live per the contract.
+    let handle = unsafe { &mut *observer };
+    if handle.poisoned {
+        return DFN_STATUS_POISONED;
+    }
+    let outcome = catch_unwind(AssertUnwindSafe(|| {
+        handle.result = None;
+        let r = handle.observer.wait_next(Duration::from_micros(timeout_us))?;
+        let value = result_view(&r);
+        handle.result = Some(r);
+        // SAFETY: writable per the contract.
+        unsafe { out_result.write(value) };
+        Ok::<_, ClientError>(())
+    }));
+    // SAFETY: as above; the closure's borrow has ended.
+    let handle = unsafe { &mut *observer };
+    match outcome {
+        Ok(Ok(())) => DFN_STATUS_OK,
+        Ok(Err(e)) => {
+            set_message(&mut handle.last_error, format_args!("{e}"));
+            status_of_client(&e)
+        }
+        Err(_) => {
+            handle.poisoned = true;
+            set_message(&mut handle.last_error, format_args!("a Rust panic was caught; the handle is poisoned"));
+            DFN_STATUS_PANIC
+        }
+    }
+}
+
+/// Hands the held result back to shared memory.
+///
+/// # Safety
+/// `observer` NULL or a live handle.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (no result held).
+///
+/// Real time: bounded, no allocation.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_observer_release_result(observer: *mut dfn_observer) -> dfn_status {
+    if observer.is_null() {
+        return DFN_STATUS_NULL_ARGUMENT;
+    }
+    // SAFETY: non-null and live per the contract.
+    match unsafe { (*observer).result.take() } {
+        Some(_) => DFN_STATUS_OK,
+        None => DFN_STATUS_CALL_ORDER,
+    }
+}
+
+/// Copies the message of the observer's last failed call (see `dfn_client_last_error`).
+///
+/// # Safety
+/// `observer` NULL or a live handle; `buf` NULL or valid for `buf_len` bytes; `out_len` NULL
+/// or writable.
+///
+/// # Errors
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_BUFFER_TOO_SMALL`.
+///
+/// Real time: no allocation, bounded.
+#[no_mangle]
+pub unsafe extern "C" fn dfn_observer_last_error(
+    observer: *const dfn_observer,
+    buf: *mut c_char,
+    buf_len: usize,
+    out_len: *mut usize,
+) -> dfn_status {
+    if observer.is_null() || buf.is_null() || out_len.is_null() {
+        return DFN_STATUS_NULL_ARGUMENT;
+    }
+    // SAFETY: a live handle (only read), and buf/out_len valid, per the contract.
+    catch_unwind(AssertUnwindSafe(|| unsafe { copy_last_error(&(*observer).last_error, buf, buf_len, out_len) }))
         .unwrap_or(DFN_STATUS_PANIC)
 }

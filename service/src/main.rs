@@ -181,10 +181,18 @@ fn main() -> ExitCode {
         m.reserved_bytes >> 20,
         m.high_water_bytes as f64 / (1 << 20) as f64
     );
-    server.run(Duration::from_secs_f64(config.stats_interval_s));
+    let outcome = server.run(Duration::from_secs_f64(config.stats_interval_s));
     let stop = Instant::now();
     server.log_stats();
     drop(server);
-    log::info!("stopped on request ({:.0} ms to shut down)", stop.elapsed().as_secs_f64() * 1e3);
-    ExitCode::SUCCESS
+    match outcome {
+        Ok(()) => {
+            log::info!("stopped on request ({:.0} ms to shut down)", stop.elapsed().as_secs_f64() * 1e3);
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            log::error!("stopping: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -42,6 +42,9 @@ pub enum ServerError {
     /// A service or port could not be created or opened.
     #[error("{0}")]
     Service(#[from] ServiceError),
+    /// A panic inside the engine poisoned it: every later frame would fail.
+    #[error("the engine is poisoned by a panic; restart the service")]
+    EnginePoisoned,
     /// iceoryx2 refused a wait, receive, loan or send.
     #[error("transport: {0} failed (iceoryx2's message is in the log)")]
     Transport(&'static str),
@@ -320,7 +323,11 @@ impl Server {
 
     /// Serves until SIGTERM/SIGINT, waking at least every 100 ms to check for it; logs
     /// statistics every `stats_interval` (none when zero).
-    pub fn run(&mut self, stats_interval: Duration) {
+    ///
+    /// # Errors
+    /// [`ServerError::EnginePoisoned`]: a panic in the engine left it unusable; the process
+    /// should exit non-zero so that its supervisor restarts it (every later frame would fail).
+    pub fn run(&mut self, stats_interval: Duration) -> Result<(), ServerError> {
         let tick = Duration::from_millis(100);
         let mut last_housekeeping = monotonic_us();
         let mut last_stats = last_housekeeping;
@@ -329,6 +336,9 @@ impl Server {
             if let Err(e) = self.serve(tick) {
                 log::error!("{e}; going on");
                 std::thread::sleep(tick);
+            }
+            if self.engine.is_poisoned() {
+                return Err(ServerError::EnginePoisoned);
             }
             // New result subscribers get the history (the last result) now, not only when the
             // next frame is answered.
@@ -345,6 +355,7 @@ impl Server {
                 self.log_stats();
             }
         }
+        Ok(())
     }
 
     /// One log line: counters, latency, fixed-memory footprint.

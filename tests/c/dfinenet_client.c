@@ -7,7 +7,8 @@
  * Publishes frames 0..N-1 (reference frame k % 2, stamped 1 s + k * 33 333 us), waits for each
  * result and writes, per frame: depth (floats at model resolution), then the result header.
  * OUT "-" writes nothing (the kill -9 test). Prints "frame K status S e2e_us E" per frame.
- * Every function's NULL / out-of-order / unavailable paths are checked first.
+ * Every function's NULL / out-of-order / unavailable paths are checked first; at the end a
+ * late dfn_observer must get the last result at once (history).
  */
 /* nanosleep: POSIX, hidden by -std=c11 without this. */
 #define _POSIX_C_SOURCE 199309L
@@ -174,6 +175,23 @@ int main(int argc, char **argv) {
         }
         EXPECT(dfn_client_release_result(client), DFN_STATUS_OK);
     }
+    /* A planner joining late: it gets the last result at once (history 1), then releases it. */
+    dfn_observer *observer = NULL;
+    EXPECT(dfn_observer_new(NULL, &observer, err, sizeof err), DFN_STATUS_NULL_ARGUMENT);
+    EXPECT(dfn_observer_new(cfg.service_name, NULL, err, sizeof err), DFN_STATUS_NULL_ARGUMENT);
+    EXPECT(dfn_observer_new("dfinenet-test/nobody-serves-this", &observer, err, sizeof err),
+           DFN_STATUS_SERVICE_UNAVAILABLE);
+    EXPECT(dfn_observer_new(cfg.service_name, &observer, err, sizeof err), DFN_STATUS_OK);
+    if (observer && n > 0 && failures == 0) {
+        dfn_client_result seen;
+        EXPECT(dfn_observer_release_result(observer), DFN_STATUS_CALL_ORDER);
+        EXPECT(dfn_observer_wait_next(observer, 1000000u, NULL), DFN_STATUS_NULL_ARGUMENT);
+        EXPECT(dfn_observer_wait_next(observer, 1000000u, &seen), DFN_STATUS_OK);
+        CHECK(seen.header->frame_seq == seq && seen.header->status == DFN_STATUS_OK);
+        EXPECT(dfn_observer_release_result(observer), DFN_STATUS_OK);
+    }
+    dfn_observer_free(observer);
+    dfn_observer_free(NULL);
     dfn_client_free(client);
     if (out) fclose(out);
     for (int i = 0; i < 2; i++) {
