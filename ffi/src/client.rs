@@ -9,8 +9,8 @@ use std::time::Duration;
 use dfinenet_transport::protocol::dfn_shm_result_header;
 use dfinenet_transport::{Client, ClientConfig, ClientError, FrameInfo, FrameSlot, Observer, ResultSample};
 
-use crate::handle::{create, destroy, VersionedConfig};
-use crate::message::{copy_last_error, copy_message, set_message, Message};
+use crate::handle::{create, create_handle, destroy, with_handle, Guarded, VersionedConfig};
+use crate::message::{copy_last_error, Message};
 use crate::status::*;
 use crate::types::*;
 
@@ -136,38 +136,15 @@ fn status_of_client(e: &ClientError) -> dfn_status {
     }
 }
 
-/// Runs `body` on the handle, catching panics (which poison the handle); an error status
-/// leaves its message in the handle for `dfn_client_last_error`.
-///
-/// # Safety
-/// `client` is NULL or a live handle from `dfn_client_new`, used by its creating thread.
-unsafe fn with_client(
-    client: *mut dfn_client,
-    body: impl FnOnce(&mut dfn_client) -> Result<dfn_status, (dfn_status, Failure)>,
-) -> dfn_status {
-    if client.is_null() {
-        return DFN_STATUS_NULL_ARGUMENT;
+impl Guarded for dfn_client {
+    fn guard_state(&mut self) -> (&mut bool, &mut Message) {
+        (&mut self.poisoned, &mut self.last_error)
     }
-    // SAFETY: non-null and live per the contract.
-    let handle = unsafe { &mut *client };
-    if handle.poisoned {
-        return DFN_STATUS_POISONED;
-    }
-    match catch_unwind(AssertUnwindSafe(|| body(handle))) {
-        Ok(Ok(status)) => status,
-        Ok(Err((status, e))) => {
-            // SAFETY: as above; the closure's borrow has ended.
-            let handle = unsafe { &mut *client };
-            set_message(&mut handle.last_error, format_args!("{e}"));
-            status
-        }
-        Err(_) => {
-            // SAFETY: as above.
-            let handle = unsafe { &mut *client };
-            handle.poisoned = true;
-            set_message(&mut handle.last_error, format_args!("a Rust panic was caught; the handle is poisoned"));
-            DFN_STATUS_PANIC
-        }
+}
+
+impl Guarded for dfn_observer {
+    fn guard_state(&mut self) -> (&mut bool, &mut Message) {
+        (&mut self.poisoned, &mut self.last_error)
     }
 }
 
@@ -296,7 +273,7 @@ pub unsafe extern "C" fn dfn_client_loan_frame(client: *mut dfn_client, out_slot
     }
     // SAFETY: per the contract on `client`.
     unsafe {
-        with_client(client, |h| {
+        with_handle(client, |h| {
             if h.slot.is_some() {
                 return Err(call_order("a frame slot is already loaned; publish it first"));
             }
@@ -346,7 +323,7 @@ pub unsafe extern "C" fn dfn_client_publish(
     }
     // SAFETY: per the contract on `client`, `info` and `out_seq`.
     unsafe {
-        with_client(client, |h| {
+        with_handle(client, |h| {
             let slot =
                 h.slot.take().ok_or_else(|| call_order("no frame slot is loaned; call dfn_client_loan_frame"))?;
             let i = info.read();
@@ -391,7 +368,7 @@ pub unsafe extern "C" fn dfn_client_wait_result(
     }
     // SAFETY: per the contract on `client` and `out_result`.
     unsafe {
-        with_client(client, |h| {
+        with_handle(client, |h| {
             h.result = None;
             let r = h.client.wait_result(seq, Duration::from_micros(timeout_us)).map_err(client_failure)?;
             let value = result_view(&r);
@@ -415,7 +392,7 @@ pub unsafe extern "C" fn dfn_client_wait_result(
 pub unsafe extern "C" fn dfn_client_release_result(client: *mut dfn_client) -> dfn_status {
     // SAFETY: per the contract on `client`.
     unsafe {
-        with_client(client, |h| match h.result.take() {
+        with_handle(client, |h| match h.result.take() {
             Some(_) => Ok(DFN_STATUS_OK),
             None => Err(call_order("no result is held")),
         })
@@ -476,30 +453,19 @@ pub unsafe extern "C" fn dfn_observer_new(
     error_buf: *mut c_char,
     error_buf_len: usize,
 ) -> dfn_status {
-    let fail = |status: dfn_status, msg: &str| {
-        // SAFETY: per the contract on error_buf.
-        unsafe { copy_message(msg, error_buf, error_buf_len) };
-        status
-    };
-    if service_name.is_null() || out_observer.is_null() {
-        return fail(DFN_STATUS_NULL_ARGUMENT, "service_name or out_observer is NULL");
-    }
-    let result = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: NUL-terminated per the contract.
-        let name = unsafe { CStr::from_ptr(service_name) }
-            .to_str()
-            .map_err(|_| (DFN_STATUS_INVALID_ARGUMENT, "service_name is not UTF-8".to_string()))?;
-        Observer::connect(name).map_err(|e| (status_of_client(&e), e.to_string()))
-    }));
-    match result {
-        Ok(Ok(observer)) => {
-            let handle = dfn_observer { observer, result: None, last_error: Message::new(), poisoned: false };
-            // SAFETY: non-null and writable per the contract.
-            unsafe { out_observer.write(Box::into_raw(Box::new(handle))) };
-            DFN_STATUS_OK
-        }
-        Ok(Err((status, msg))) => fail(status, &msg),
-        Err(_) => fail(DFN_STATUS_PANIC, "a Rust panic was caught while connecting the observer"),
+    // SAFETY: per the contract above.
+    unsafe {
+        create_handle(out_observer, error_buf, error_buf_len, "observer", || {
+            if service_name.is_null() {
+                return Err((DFN_STATUS_NULL_ARGUMENT, "service_name is NULL".to_string()));
+            }
+            // SAFETY: NUL-terminated per the contract.
+            let name = CStr::from_ptr(service_name)
+                .to_str()
+                .map_err(|_| (DFN_STATUS_INVALID_ARGUMENT, "service_name is not UTF-8".to_string()))?;
+            let observer = Observer::connect(name).map_err(|e| (status_of_client(&e), e.to_string()))?;
+            Ok(dfn_observer { observer, result: None, last_error: Message::new(), poisoned: false })
+        })
     }
 }
 
@@ -532,36 +498,18 @@ pub unsafe extern "C" fn dfn_observer_wait_next(
     timeout_us: u64,
     out_result: *mut dfn_client_result,
 ) -> dfn_status {
-    if observer.is_null() || out_result.is_null() {
+    if out_result.is_null() {
         return DFN_STATUS_NULL_ARGUMENT;
     }
-    // SAFETY: non-null and live per the contract.
-    let handle = unsafe { &mut *observer };
-    if handle.poisoned {
-        return DFN_STATUS_POISONED;
-    }
-    let outcome = catch_unwind(AssertUnwindSafe(|| {
-        handle.result = None;
-        let r = handle.observer.wait_next(Duration::from_micros(timeout_us))?;
-        let value = result_view(&r);
-        handle.result = Some(r);
-        // SAFETY: writable per the contract.
-        unsafe { out_result.write(value) };
-        Ok::<_, ClientError>(())
-    }));
-    // SAFETY: as above; the closure's borrow has ended.
-    let handle = unsafe { &mut *observer };
-    match outcome {
-        Ok(Ok(())) => DFN_STATUS_OK,
-        Ok(Err(e)) => {
-            set_message(&mut handle.last_error, format_args!("{e}"));
-            status_of_client(&e)
-        }
-        Err(_) => {
-            handle.poisoned = true;
-            set_message(&mut handle.last_error, format_args!("a Rust panic was caught; the handle is poisoned"));
-            DFN_STATUS_PANIC
-        }
+    // SAFETY: per the contract on `observer` and `out_result`.
+    unsafe {
+        with_handle(observer, |h| {
+            h.result = None;
+            let r = h.observer.wait_next(Duration::from_micros(timeout_us)).map_err(client_failure)?;
+            out_result.write(result_view(&r));
+            h.result = Some(r);
+            Ok(DFN_STATUS_OK)
+        })
     }
 }
 

@@ -7,8 +7,8 @@ use dfinenet_runtime::{
     DepthOut, DepthPixels, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth,
 };
 
-use crate::handle::{create, destroy, VersionedConfig};
-use crate::message::{copy_last_error, set_message};
+use crate::handle::{create, destroy, with_handle, Guarded, VersionedConfig};
+use crate::message::{copy_last_error, set_message, Message};
 use crate::status::*;
 use crate::types::*;
 
@@ -16,40 +16,33 @@ use crate::types::*;
 /// One thread at a time may call functions on a handle.
 pub struct dfn_engine {
     engine: Engine,
-    last_error: heapless::String<{ DFN_ERROR_MAX_LEN - 1 }>,
+    last_error: Message,
     poisoned: bool,
     #[cfg(test)]
     panic_on_next_call: bool,
 }
 
-/// Runs `body` on the handle behind `engine`, catching panics (which poison the handle).
+impl Guarded for dfn_engine {
+    fn guard_state(&mut self) -> (&mut bool, &mut Message) {
+        (&mut self.poisoned, &mut self.last_error)
+    }
+}
+
+/// Runs `body` on the handle behind `engine` inside the handle guard (`body` keeps its own
+/// messages; panics poison the handle).
 ///
 /// # Safety
 /// `engine` is NULL or a live handle from `dfn_engine_new`, used by one thread at a time.
 unsafe fn with_engine(engine: *mut dfn_engine, body: impl FnOnce(&mut dfn_engine) -> dfn_status) -> dfn_status {
-    if engine.is_null() {
-        return DFN_STATUS_NULL_ARGUMENT;
-    }
-    // SAFETY: non-null and live per the contract above.
-    let handle = unsafe { &mut *engine };
-    if handle.poisoned {
-        return DFN_STATUS_POISONED;
-    }
-    match catch_unwind(AssertUnwindSafe(|| {
-        #[cfg(test)]
-        if std::mem::take(&mut handle.panic_on_next_call) {
-            panic!("test-triggered panic");
-        }
-        body(handle)
-    })) {
-        Ok(status) => status,
-        Err(_) => {
-            // SAFETY: the handle outlives the call; the panicking closure no longer borrows it.
-            let handle = unsafe { &mut *engine };
-            handle.poisoned = true;
-            set_message(&mut handle.last_error, format_args!("a Rust panic was caught; the handle is poisoned"));
-            DFN_STATUS_PANIC
-        }
+    // SAFETY: per the contract above.
+    unsafe {
+        with_handle(engine, |h| {
+            #[cfg(test)]
+            if std::mem::take(&mut h.panic_on_next_call) {
+                panic!("test-triggered panic");
+            }
+            Ok::<_, (dfn_status, std::convert::Infallible)>(body(h))
+        })
     }
 }
 
@@ -166,7 +159,7 @@ pub unsafe extern "C" fn dfn_engine_new(
             let engine = Engine::new(config).map_err(|e| (status_of(&e), e.to_string()))?;
             Ok(dfn_engine {
                 engine,
-                last_error: heapless::String::new(),
+                last_error: Message::new(),
                 poisoned: false,
                 #[cfg(test)]
                 panic_on_next_call: false,
