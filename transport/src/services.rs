@@ -10,16 +10,17 @@
 //!   timeout instead of spinning (a listener wait makes no heap allocation; a WaitSet would).
 
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::service::builder::publish_subscribe;
+use iceoryx2::service::port_factory::{event, publish_subscribe as publish_subscribe_factory};
 
 use crate::protocol::{dfn_shm_frame_header, dfn_shm_result_header, DFN_SHM_PAYLOAD_ALIGNMENT};
 
 /// iceoryx2's IPC service flavour (ports are not `Send`: each stays on the thread that made it).
 pub type Ipc = ipc::Service;
 /// The frames publish-subscribe service.
-pub type FramesService = publish_subscribe::PortFactory<Ipc, [u8], dfn_shm_frame_header>;
+pub type FramesService = publish_subscribe_factory::PortFactory<Ipc, [u8], dfn_shm_frame_header>;
 /// The results publish-subscribe service.
-pub type ResultsService = publish_subscribe::PortFactory<Ipc, [f32], dfn_shm_result_header>;
+pub type ResultsService = publish_subscribe_factory::PortFactory<Ipc, [f32], dfn_shm_result_header>;
 /// An event service (frame published, result published).
 pub type EventService = event::PortFactory<Ipc>;
 
@@ -105,11 +106,7 @@ impl Services {
     pub fn open_or_create(node: &Node<Ipc>, base: &str, capacity: Capacity) -> Result<Self, ServiceError> {
         let frames_name = service_name(base, "frames", "frames service name")?;
         let results_name = service_name(base, "results", "results service name")?;
-        let frames = node
-            .service_builder(&frames_name)
-            .publish_subscribe::<[u8]>()
-            .user_header::<dfn_shm_frame_header>()
-            .payload_alignment(frame_alignment())
+        let frames = frames_type(node, &frames_name)
             .enable_safe_overflow(true)
             .subscriber_max_buffer_size(FRAME_BUFFER)
             .subscriber_max_borrowed_samples(1)
@@ -119,10 +116,7 @@ impl Services {
             .max_subscribers(2)
             .open_or_create()
             .map_err(fail("open or create frames service", &frames_name))?;
-        let results = node
-            .service_builder(&results_name)
-            .publish_subscribe::<[f32]>()
-            .user_header::<dfn_shm_result_header>()
+        let results = results_type(node, &results_name)
             .enable_safe_overflow(true)
             .subscriber_max_buffer_size(RESULT_BUFFER)
             .subscriber_max_borrowed_samples(1)
@@ -155,19 +149,8 @@ impl Services {
     pub fn open(node: &Node<Ipc>, base: &str) -> Result<Self, ServiceError> {
         let frames_name = service_name(base, "frames", "frames service name")?;
         let results_name = service_name(base, "results", "results service name")?;
-        let frames = node
-            .service_builder(&frames_name)
-            .publish_subscribe::<[u8]>()
-            .user_header::<dfn_shm_frame_header>()
-            .payload_alignment(frame_alignment())
-            .open()
-            .map_err(fail("open frames service", &frames_name))?;
-        let results = node
-            .service_builder(&results_name)
-            .publish_subscribe::<[f32]>()
-            .user_header::<dfn_shm_result_header>()
-            .open()
-            .map_err(fail("open results service", &results_name))?;
+        let frames = frames_type(node, &frames_name).open().map_err(fail("open frames service", &frames_name))?;
+        let results = results_type(node, &results_name).open().map_err(fail("open results service", &results_name))?;
         let frames_event = node
             .service_builder(&frames_name)
             .event()
@@ -180,6 +163,20 @@ impl Services {
             .map_err(fail("open results event service", &results_name))?;
         Ok(Self { frames, frames_event, results, results_event })
     }
+}
+
+/// The frames stream's type, the part both ends must declare alike: `[u8]` payload aligned to
+/// `DFN_SHM_PAYLOAD_ALIGNMENT` behind a `dfn_shm_frame_header`.
+fn frames_type(node: &Node<Ipc>, name: &ServiceName) -> publish_subscribe::Builder<[u8], dfn_shm_frame_header, Ipc> {
+    node.service_builder(name)
+        .publish_subscribe::<[u8]>()
+        .user_header::<dfn_shm_frame_header>()
+        .payload_alignment(frame_alignment())
+}
+
+/// The results stream's type: `[f32]` depth behind a `dfn_shm_result_header`.
+fn results_type(node: &Node<Ipc>, name: &ServiceName) -> publish_subscribe::Builder<[f32], dfn_shm_result_header, Ipc> {
+    node.service_builder(name).publish_subscribe::<[f32]>().user_header::<dfn_shm_result_header>()
 }
 
 const _: () = assert!(DFN_SHM_PAYLOAD_ALIGNMENT.is_power_of_two());
