@@ -11,11 +11,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::{connect, info, publish, unique_name, ServiceProcess};
-use dfinenet_ffi::c_frame_result;
-use dfinenet_runtime::DepthOut;
+use common::{assert_same_result, connect, in_process, publish, unique_name, ServiceProcess};
 use dfinenet_tests::c_build::{compile, run, static_library};
-use dfinenet_tests::{fixture_engine, fixtures_dir, Reference};
+use dfinenet_tests::{fixtures_dir, Reference};
 use dfinenet_transport::protocol::dfn_shm_result_header;
 
 #[global_allocator]
@@ -51,27 +49,19 @@ fn client_args(service: &str, n: usize, out: &str) -> Vec<String> {
 
 /// Checks what one run of the C program wrote against the in-process engine, frame by frame.
 fn check_against_engine(out: &Path, frames: usize) {
-    let r = Reference::load();
-    let mut engine = fixture_engine();
-    let (w, h) = engine.depth_size();
-    let n = (w * h) as usize;
+    let expected = in_process(&Reference::load(), frames);
+    let n = expected[0].0.len();
     let bytes = std::fs::read(out).unwrap();
     let per_frame = 4 * n + std::mem::size_of::<dfn_shm_result_header>();
     assert_eq!(bytes.len(), frames * per_frame, "one depth map and header per frame");
-    for (k, chunk) in bytes.chunks_exact(per_frame).enumerate() {
+    for (k, (chunk, (expected_depth, expected_result))) in bytes.chunks_exact(per_frame).zip(&expected).enumerate() {
         let depth: Vec<f32> =
             chunk[..4 * n].chunks_exact(4).map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]])).collect();
         // SAFETY: the C program wrote a dfn_shm_result_header (layout asserted on both sides).
         let header = unsafe { std::ptr::read_unaligned(chunk[4 * n..].as_ptr().cast::<dfn_shm_result_header>()) };
-        let mut expected = vec![0.0; n];
-        let mut frame = r.frame(k % 2);
-        frame.timestamp_us = info(&r, k).timestamp_us;
-        let result = engine.process(&frame, &mut DepthOut { model_res: &mut expected, sensor_res: None }).unwrap();
         assert_eq!(header.status, 0);
-        assert_eq!(depth, expected, "depth of frame {k}");
-        let (mut ours, mut theirs) = (header.result, c_frame_result(&result));
-        (ours.timings, theirs.timings) = (Default::default(), Default::default());
-        assert_eq!(ours, theirs, "poses and flags of frame {k}");
+        assert_eq!(&depth, expected_depth, "depth of frame {k}");
+        assert_same_result(&header.result, expected_result, k);
     }
 }
 

@@ -7,33 +7,15 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{connect, info, publish, unique_name, ServiceProcess};
-use dfinenet_ffi::{
-    c_frame_result, DFN_STATUS_FRAME_SIZE, DFN_STATUS_NO_VALID_DEPTH, DFN_STATUS_PROTOCOL, DFN_STATUS_TIMESTAMP,
-};
-use dfinenet_runtime::{DepthOut, Engine};
-use dfinenet_tests::{fixture_engine, Reference};
+use common::{assert_same_result, connect, in_process, info, publish, unique_name, ServiceProcess};
+use dfinenet_ffi::{DFN_STATUS_FRAME_SIZE, DFN_STATUS_NO_VALID_DEPTH, DFN_STATUS_PROTOCOL, DFN_STATUS_TIMESTAMP};
+use dfinenet_tests::Reference;
 
 // The product's allocator: the in-process reference engine reserves fixed memory as the service does.
 #[global_allocator]
 static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
 
 const TIMEOUT: Duration = Duration::from_secs(5);
-
-/// What the in-process engine makes of reference frames 0..n in order.
-fn in_process(r: &Reference, n: usize) -> Vec<(Vec<f32>, dfinenet_ffi::dfn_frame_result)> {
-    let mut engine: Engine = fixture_engine();
-    let (w, h) = engine.depth_size();
-    (0..n)
-        .map(|k| {
-            let mut depth = vec![0.0; (w * h) as usize];
-            let mut frame = r.frame(k % 2);
-            frame.timestamp_us = info(r, k).timestamp_us;
-            let result = engine.process(&frame, &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
-            (depth, c_frame_result(&result))
-        })
-        .collect()
-}
 
 #[test]
 fn results_over_shared_memory_equal_the_in_process_engine() {
@@ -48,10 +30,7 @@ fn results_over_shared_memory_equal_the_in_process_engine() {
         let h = got.header();
         assert_eq!((h.status, h.frame_seq, h.client_id), (0, seq, client.id()), "{}", got.error());
         assert_eq!(got.depth(), &depth[..], "depth of frame {k}");
-        let mut ours = h.result;
-        let mut theirs = *result;
-        (ours.timings, theirs.timings) = (Default::default(), Default::default());
-        assert_eq!(ours, theirs, "poses and flags of frame {k}");
+        assert_same_result(&h.result, result, k);
         assert!(h.frame_published_us <= h.frame_received_us && h.frame_received_us <= h.result_published_us);
         assert!(got.end_to_end_us() >= h.result_published_us - h.frame_published_us);
     }

@@ -8,7 +8,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
 
-use dfinenet_tests::{fixtures_dir, Reference};
+use dfinenet_ffi::{c_frame_result, dfn_frame_result};
+use dfinenet_runtime::DepthOut;
+use dfinenet_tests::{fixture_engine, fixtures_dir, Reference};
 use dfinenet_transport::protocol::DFN_DEPTH_U16;
 use dfinenet_transport::{Client, ClientConfig, FrameInfo};
 
@@ -113,4 +115,27 @@ pub fn publish(client: &mut Client, r: &Reference, k: usize) -> u64 {
     slot.write_rgb(&frame.rgb).unwrap();
     slot.write_depth_u16(&frame.depth).unwrap();
     client.publish(slot, &info(r, k)).expect("publish")
+}
+
+/// What the in-process engine (fixture models) makes of reference frames 0..n in order, stamped
+/// as [`info`] stamps them: depth and the C result of each.
+pub fn in_process(r: &Reference, n: usize) -> Vec<(Vec<f32>, dfn_frame_result)> {
+    let mut engine = fixture_engine();
+    let (w, h) = engine.depth_size();
+    (0..n)
+        .map(|k| {
+            let mut depth = vec![0.0; (w * h) as usize];
+            let mut frame = r.frame(k % 2);
+            frame.timestamp_us = info(r, k).timestamp_us;
+            let result = engine.process(&frame, &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+            (depth, c_frame_result(&result))
+        })
+        .collect()
+}
+
+/// Poses, flags and counters equal; stage timings are wall times and may differ.
+pub fn assert_same_result(got: &dfn_frame_result, expected: &dfn_frame_result, k: usize) {
+    let (mut got, mut expected) = (*got, *expected);
+    (got.timings, expected.timings) = (Default::default(), Default::default());
+    assert_eq!(got, expected, "poses and flags of frame {k}");
 }
