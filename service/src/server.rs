@@ -21,7 +21,7 @@ use dfinenet_transport::iceoryx2::port::subscriber::Subscriber;
 use dfinenet_transport::iceoryx2::port::update_connections::UpdateConnections;
 use dfinenet_transport::iceoryx2::prelude::*;
 use dfinenet_transport::iceoryx2::sample::Sample;
-use dfinenet_transport::prefault::populate_mapping_of;
+use dfinenet_transport::prefault::{map_in_own_pool, populate_mapping_of};
 use dfinenet_transport::protocol::{
     dfn_frame_result, dfn_shm_frame_header, dfn_shm_result_header, write_error, DFN_SHM_ERROR_LEN,
     DFN_SHM_PROTOCOL_VERSION,
@@ -160,12 +160,7 @@ impl Server {
         {
             let _scope = server.fixed_memory.then(FixedScope::enter);
             let mut loan = server.results.loan_slice_uninit(server.depth_len()).map_err(transport("warm-up loan"))?;
-            match populate_mapping_of(loan.payload_mut().as_ptr().cast::<u8>(), true) {
-                Ok(bytes) => {
-                    log::info!("result pool: {:.1} MiB of shared memory pre-faulted", bytes as f64 / 1048576.0)
-                }
-                Err(e) => log::warn!("result pool not pre-faulted ({e}); its pages fault in on first use"),
-            }
+            map_in_own_pool("result pool", loan.payload_mut().as_ptr().cast::<u8>());
         }
         Ok(server)
     }
@@ -333,17 +328,20 @@ impl Server {
         let mut last_stats = last_housekeeping;
         let stats_us = u64::try_from(stats_interval.as_micros()).unwrap_or(u64::MAX);
         while !self.termination_requested() {
-            if let Err(e) = self.serve(tick) {
+            let answered = self.serve(tick).unwrap_or_else(|e| {
                 log::error!("{e}; going on");
                 std::thread::sleep(tick);
-            }
+                0
+            });
             if self.engine.is_poisoned() {
                 return Err(ServerError::EnginePoisoned);
             }
-            // New result subscribers get the history (the last result) now, not only when the
-            // next frame is answered.
-            if let Err(e) = self.results.update_connections() {
-                log::debug!("results: update_connections: {e:?}");
+            // Subscribers that did not announce themselves get the history (the last result)
+            // on an idle tick too; sending a result updates the connections by itself.
+            if answered == 0 {
+                if let Err(e) = self.results.update_connections() {
+                    log::debug!("results: update_connections: {e:?}");
+                }
             }
             let now = monotonic_us();
             if now - last_housekeeping > 1_000_000 {

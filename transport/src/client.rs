@@ -22,7 +22,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 
 use crate::clock::monotonic_us;
-use crate::prefault::populate_mapping_of;
+use crate::prefault::map_in_own_pool;
 use crate::protocol::{
     dfn_shm_frame_header, FrameLayout, DFN_DEPTH_F32, DFN_DEPTH_U16, DFN_RGB8, DFN_SHM_PROTOCOL_VERSION,
 };
@@ -268,11 +268,7 @@ impl Client {
         let results = ResultsPort::new(&services, name)?;
         // Map the whole frame pool in now, so that the camera's first frames do not fault.
         match frames.loan_slice_uninit(layout.payload_bytes) {
-            Ok(mut slot) => {
-                if let Err(e) = populate_mapping_of(slot.payload_mut().as_ptr().cast::<u8>(), true) {
-                    log::warn!("frame pool not pre-faulted ({e}); its pages fault in on first use");
-                }
-            }
+            Ok(mut slot) => map_in_own_pool("frame pool", slot.payload_mut().as_ptr().cast::<u8>()),
             Err(e) => log::warn!("frame pool not pre-faulted (loan failed: {e:?})"),
         }
         Ok(Self {

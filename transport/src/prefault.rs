@@ -54,6 +54,15 @@ pub fn populate_mapping_of(addr: *const u8, write: bool) -> Result<usize, Prefau
     }
 }
 
+/// Maps in a publisher's own pool at start-up through the address of a loaned sample, and
+/// says so in the log (`what`: "result pool", "frame pool"); a failure is logged, not fatal.
+pub fn map_in_own_pool(what: &str, loaned_sample: *const u8) {
+    match populate_mapping_of(loaned_sample, true) {
+        Ok(bytes) => log::info!("{what}: {:.1} MiB of shared memory pre-faulted", bytes as f64 / 1048576.0),
+        Err(e) => log::warn!("{what} not pre-faulted ({e}); its pages fault in on first use"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
