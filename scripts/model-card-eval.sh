@@ -18,7 +18,7 @@ export RUST_LOG="${RUST_LOG:-warn}"
 model="${DFINENET_MODEL:-models/dfinenet-rt}"   # the files the binary embeds; read from disk so a rebuild is not needed
 mkdir -p "$out"
 
-# scene seed motion: the test split (training used seeds 100–116, see MODEL_CARD.md)
+# scene seed motion: the test split (training used seeds 100–111, see MODEL_CARD.md)
 split=("room 900 handheld" "room 901 aerial" "corridor 900 handheld" "corridor 901 ground" "street 900 handheld")
 for spec in "${split[@]}"; do
   read -r scene seed motion <<<"$spec"

@@ -17,6 +17,7 @@ bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/debug/dfinenet}"
 work="${1:-/var/tmp/dfinenet-train}"
 python="$(bash scripts/setup-train.sh)"
 export OMP_NUM_THREADS=2
+export PYTHONPATH="$PWD/train${PYTHONPATH:+:$PYTHONPATH}"  # the dfinenet_train package
 
 # seeds 100–105 rooms, 106–111 corridors; motions handheld, aerial, ground (two seeds each);
 # every third sequence has 2 moving objects. Test seeds (scripts/model-card-eval.sh) are 900+.

@@ -43,6 +43,15 @@ fn preprocessing(c: &mut Criterion) {
     c.bench_function("postprocess/depth 320x240 -> 640x480 (sensor resolution)", |b| {
         b.iter(|| resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480))
     });
+    // What one 640×480 frame costs in our own code, outside the graphs (target: ≤ 1 ms).
+    c.bench_function("our stages/one 640x480 frame: depth + pose inputs, sparse reduction, sensor-res output", |b| {
+        b.iter(|| {
+            rgb_to_normalised_chw(black_box(&f.rgb), 320, 240, &mut rgb);
+            rgb_to_normalised_chw(black_box(&f.rgb), 160, 120, &mut pose_rgb);
+            sparse_depth_to_input(black_box(&f.depth), 320, 240, 1.0 / 15.0, &mut sparse);
+            resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480)
+        })
+    });
 }
 
 fn graphs(c: &mut Criterion) {

@@ -16,7 +16,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from onnx_flops import cpu_peak_gflops, graph_flops  # noqa: E402
 
 run_dir, out_dir = Path(sys.argv[1]), Path(sys.argv[2])
-ours = {k: json.loads((run_dir / f"latency_{k}.json").read_text()) for k in ("rust_flat", "rust_camera", "c_flat", "rust_flat_system")}
+ours = {k: json.loads((run_dir / f"latency_{k}.json").read_text()) for k in ("rust_flat", "rust_camera", "c_flat", "rust_flat_system", "rust_flat_avx2")}
+op_profile = json.loads((run_dir / "op_profile.json").read_text())
+ort_op_profile = json.loads((run_dir / "ort_op_profile.json").read_text())
 ort = json.loads((run_dir / "ort.json").read_text())
 transport = json.loads((run_dir / "transport.json").read_text())
 depth, pose = ours["rust_flat"]["depth_model"], ours["rust_flat"]["pose_model"]
@@ -32,6 +34,7 @@ report = {
     "peak": peak,
     "graphs": {"depth": depth, "pose": pose, "gflop_per_frame": {"depth": flops["depth"] / 1e9, "pose": flops["pose"] / 1e9}},
     "ours": ours,
+    "op_profile": {"tract": op_profile, "onnxruntime": ort_op_profile},
     "transport": transport,
     "onnxruntime": ort,
     "ratios_ours_over_ort": {
@@ -55,15 +58,58 @@ lines = [
     f"Written by `scripts/bench-report.sh` on {report['date_utc']} UTC. Machine: {m['cpu_model']}, {m['cores']} cores, "
     f"{' '.join(m['simd_flags'])}, kernel {m['kernel']}. Graphs: `{Path(depth).parent.name}/` "
     f"({report['graphs']['gflop_per_frame']['depth']:.2f} GFLOP depth + {report['graphs']['gflop_per_frame']['pose']:.2f} GFLOP pose per frame). "
-    f"Frames: 640×480 simulated room (seed 77, paper sensor), {rf['warmup_frames']} warm-up, then {rf['frames']} measured per line; one run per line.",
+    f"Frames: 640×480 simulated room (seed 77, paper sensor), {rf['warmup_frames']} warm-up, then {len(rf['runs'])} runs of {rf['frames']} measured frames per line "
+    "(one engine per line, warmed up once).",
     "",
-    "## Latency against the budget (p99 ≤ {:.0f} ms)".format(rf["budget_p99_ms"]),
+    "## Latency against the budget (every run's p99 ≤ {:.1f} ms: the {:.0f} ms budget less 20 % headroom)".format(rf["pass_p99_ms"], rf["budget_p99_ms"]),
     "",
-    "| run | p50 (ms) | p90 | p99 | p99.9 | max | jitter σ | CPU ms/frame | peak RSS (MiB) | verdict |",
-    "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    "p50 is the median over the runs; p99, p99.9 and max are the worst run's. A line passes only if every run passes.",
+    "",
+    "| line | p50 (ms) | p90 | worst p99 | worst p99.9 | worst max | jitter σ | CPU ms/frame | peak RSS (MiB) | runs passed | verdict |",
+    "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
 ]
+names = {"rust_flat": "Rust flat", "rust_camera": "Rust 30 Hz", "c_flat": "C flat", "rust_flat_system": "Rust flat, system allocator", "rust_flat_avx2": "Rust flat, tract AVX2+FMA only"}
 for name, r in ours.items():
-    lines.append(f"| {name.replace('_', ' ')} | {r['p50_ms']:.2f} | {r['p90_ms']:.2f} | {r['p99_ms']:.2f} | {r['p999_ms']:.2f} | {r['max_ms']:.2f} | {r['jitter_std_ms']:.2f} | {r['cpu_ms_per_frame']:.1f} | {r['peak_rss_mib']:.0f} | {r['verdict']} |")
+    passed = sum(x["verdict"] == "PASS" for x in r["runs"])
+    lines.append(f"| {names[name]} | {r['p50_ms']:.2f} | {r['p90_ms']:.2f} | {r['p99_ms']:.2f} | {r['p999_ms']:.2f} | {r['max_ms']:.2f} | {r['jitter_std_ms']:.2f} | {r['cpu_ms_per_frame']:.1f} | {r['peak_rss_mib']:.0f} | {passed}/{len(r['runs'])} | {r['verdict']} |")
+lines += ["", "Each run (p50 / p99 / p99.9 / max, ms):", "", "| line | " + " | ".join(f"run {i + 1}" for i in range(len(rf["runs"]))) + " |", "|---|" + "---:|" * len(rf["runs"])]
+for name, r in ours.items():
+    lines.append(f"| {names[name]} | " + " | ".join(f"{x['p50_ms']:.1f} / {x['p99_ms']:.1f} / {x['p999_ms']:.1f} / {x['max_ms']:.1f}" for x in r["runs"]) + " |")
+lines += [
+    "",
+    "## Where the tail comes from (Rust API, flat, each run)",
+    "",
+    "For the frames above each run's p99 and for all frames: how often the depth worker, the pose worker or the calling "
+    "thread was preempted (an involuntary context switch during its part of the frame), any of them took a page fault, or "
+    "one ended on another CPU than it started on (`getrusage(RUSAGE_THREAD)` and `sched_getcpu` around each graph run and "
+    "each `Engine::process`; `FrameResult::threads`).",
+    "",
+    "| run | frames > p99 | depth preempted | pose preempted | caller preempted | page fault | migrated | (all frames: depth / pose / caller preempted) |",
+    "|---|---:|---:|---:|---:|---:|---:|---|",
+]
+for i, x in enumerate(rf["runs"]):
+    t = x.get("tail")
+    if t:
+        sl, al = t["slow"], t["all"]
+        pc = lambda v: f"{100 * v:.0f} %"
+        lines.append(f"| {i + 1} | {t['slow_frames']} | {pc(sl['depth_preempted'])} | {pc(sl['pose_preempted'])} | {pc(sl['caller_preempted'])} | {pc(sl['any_page_fault'])} | {pc(sl['any_migrated'])} | {pc(al['depth_preempted'])} / {pc(al['pose_preempted'])} / {pc(al['caller_preempted'])} |")
+
+
+def op_table(title: str, g: dict) -> list[str]:
+    out = ["", f"### {title}: {g['run_median_ms']:.2f} ms per run (median of {g['runs']}), nodes sum to {g['node_total_ms']:.2f} ms", "", "| op | nodes | ms | share |", "|---|---:|---:|---:|"]
+    out += [f"| {o['op']} | {o['nodes']} | {o['ms']:.2f} | {100 * o['share']:.0f} % |" for o in g["by_op"]]
+    return out
+
+
+lines += ["", "## Per-op profile, one thread (tract: `op_profile`; ONNX Runtime: its own profiler, `benches/ort/op_profile.py`)", ""]
+lines.append("Same graphs, deterministic inputs of the contract's shapes, one thread pinned to core 0 (tract) or one intra-op thread (ORT); medians over 100 runs after 20.")
+for t, o in zip(op_profile, ort_op_profile):
+    lines += op_table(f"tract, {t['graph']} graph", t)
+    slow = sorted(t["nodes"], key=lambda n: -n["median_ms"])[:8]
+    lines += ["", "slowest tract nodes:", "", "| node | op | output | ms |", "|---|---|---|---:|"]
+    lines += [f"| `{n['name']}` | {n['op']} | {n['output_shape']} | {n['median_ms']:.3f} |" for n in slow]
+    lines += ["", "shape rules: " + ("; ".join(t["warnings"]) if t["warnings"] else "no generic Resize, no high-resolution 1-channel convolution")]
+    lines += op_table(f"ONNX Runtime, {Path(o['graph']).name}", o)
 fx, sy = ours["rust_flat"], ours["rust_flat_system"]
 lines += [
     "",
@@ -86,7 +132,7 @@ lines += [
     "another; each recorded 640×480 frame is written into a loaned slot (not timed), then publish → result in hand is "
     "timed. Overhead = that round trip minus the engine's own time for the frame (`timings.total_us` of the result): "
     "header checks, loans, send, notify, wake-ups, receive on both sides. "
-    f"{transport['frames']} frames after {transport['warmup_frames']} warm-up.",
+    f"{len(transport['runs'])} runs of {transport['frames']} frames after {transport['warmup_frames']} warm-up; the table is over all runs.",
     "",
     "| | p50 (ms) | p99 | p99.9 | max | mean |",
     "|---|---:|---:|---:|---:|---:|",
@@ -96,7 +142,9 @@ for name in ("round_trip", "engine", "overhead"):
     lines.append(f"| {name.replace('_', ' ')} | {q['p50_ms']:.3f} | {q['p99_ms']:.3f} | {q['p999_ms']:.3f} | {q['max_ms']:.3f} | {q['mean_ms']:.3f} |")
 lines += [
     "",
-    f"Budget: overhead p99 ≤ {transport['budget_overhead_p99_ms']:.2f} ms: **{transport['verdict']}**.",
+    "Each run (round trip p99 / overhead p99, ms): " + ", ".join(f"{r['round_trip_p99_ms']:.2f} / {r['overhead_p99_ms']:.3f} ({r['verdict']})" for r in transport["runs"]) + ".",
+    "",
+    f"Verdict: in every run, overhead p99 ≤ {transport['budget_overhead_p99_ms']:.2f} ms and round trip (what a client of the service sees) p99 ≤ {transport['pass_round_trip_p99_ms']:.1f} ms: **{transport['verdict']}**.",
     "",
     f"## Side by side with ONNX Runtime {ort['onnxruntime']} (CPU provider, same graphs, same frames, same invocation)",
     "",

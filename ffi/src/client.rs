@@ -148,19 +148,28 @@ impl Guarded for dfn_observer {
     }
 }
 
-/// Why a client call failed: the client's error, or a call out of order.
+/// Why a client call failed: the client's error, a call out of order, or a NULL argument.
 enum Failure {
     Client(ClientError),
     CallOrder(&'static str),
+    NullArgument(&'static str),
 }
 
 impl std::fmt::Display for Failure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Failure::Client(e) => e.fmt(f),
-            Failure::CallOrder(what) => f.write_str(what),
+            Failure::CallOrder(what) | Failure::NullArgument(what) => f.write_str(what),
         }
     }
+}
+
+/// `Err` naming the NULL argument, so the handle's last-error text is this call's.
+fn require<T>(ptr: *const T, what: &'static str) -> Result<(), (dfn_status, Failure)> {
+    if ptr.is_null() {
+        return Err((DFN_STATUS_NULL_ARGUMENT, Failure::NullArgument(what)));
+    }
+    Ok(())
 }
 
 fn call_order(what: &'static str) -> (dfn_status, Failure) {
@@ -268,12 +277,10 @@ pub unsafe extern "C" fn dfn_client_free(client: *mut dfn_client) {
 /// Real time: bounded; no allocation of ours (iceoryx2's loan makes one small one).
 #[no_mangle]
 pub unsafe extern "C" fn dfn_client_loan_frame(client: *mut dfn_client, out_slot: *mut dfn_frame_slot) -> dfn_status {
-    if out_slot.is_null() {
-        return DFN_STATUS_NULL_ARGUMENT;
-    }
     // SAFETY: per the contract on `client`.
     unsafe {
         with_handle(client, |h| {
+            require(out_slot, "out_slot is NULL")?;
             if h.slot.is_some() {
                 return Err(call_order("a frame slot is already loaned; publish it first"));
             }
@@ -318,12 +325,11 @@ pub unsafe extern "C" fn dfn_client_publish(
     info: *const dfn_client_frame_info,
     out_seq: *mut u64,
 ) -> dfn_status {
-    if info.is_null() || out_seq.is_null() {
-        return DFN_STATUS_NULL_ARGUMENT;
-    }
     // SAFETY: per the contract on `client`, `info` and `out_seq`.
     unsafe {
         with_handle(client, |h| {
+            require(info, "info is NULL")?;
+            require(out_seq, "out_seq is NULL")?;
             let slot =
                 h.slot.take().ok_or_else(|| call_order("no frame slot is loaned; call dfn_client_loan_frame"))?;
             let i = info.read();
@@ -363,12 +369,10 @@ pub unsafe extern "C" fn dfn_client_wait_result(
     timeout_us: u64,
     out_result: *mut dfn_client_result,
 ) -> dfn_status {
-    if out_result.is_null() {
-        return DFN_STATUS_NULL_ARGUMENT;
-    }
     // SAFETY: per the contract on `client` and `out_result`.
     unsafe {
         with_handle(client, |h| {
+            require(out_result, "out_result is NULL")?;
             h.result = None;
             let r = h.client.wait_result(seq, Duration::from_micros(timeout_us)).map_err(client_failure)?;
             let value = result_view(&r);
@@ -498,12 +502,10 @@ pub unsafe extern "C" fn dfn_observer_wait_next(
     timeout_us: u64,
     out_result: *mut dfn_client_result,
 ) -> dfn_status {
-    if out_result.is_null() {
-        return DFN_STATUS_NULL_ARGUMENT;
-    }
     // SAFETY: per the contract on `observer` and `out_result`.
     unsafe {
         with_handle(observer, |h| {
+            require(out_result, "out_result is NULL")?;
             h.result = None;
             let r = h.observer.wait_next(Duration::from_micros(timeout_us)).map_err(client_failure)?;
             out_result.write(result_view(&r));
@@ -519,18 +521,17 @@ pub unsafe extern "C" fn dfn_observer_wait_next(
 /// `observer` NULL or a live handle.
 ///
 /// # Errors
-/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (no result held).
+/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (no result held), `DFN_STATUS_POISONED`.
 ///
 /// Real time: bounded, no allocation.
 #[no_mangle]
 pub unsafe extern "C" fn dfn_observer_release_result(observer: *mut dfn_observer) -> dfn_status {
-    if observer.is_null() {
-        return DFN_STATUS_NULL_ARGUMENT;
-    }
-    // SAFETY: non-null and live per the contract.
-    match unsafe { (*observer).result.take() } {
-        Some(_) => DFN_STATUS_OK,
-        None => DFN_STATUS_CALL_ORDER,
+    // SAFETY: per the contract on `observer`.
+    unsafe {
+        with_handle(observer, |h| match h.result.take() {
+            Some(_) => Ok(DFN_STATUS_OK),
+            None => Err(call_order("no result is held")),
+        })
     }
 }
 

@@ -202,12 +202,16 @@ pub unsafe extern "C" fn dfn_engine_model_size(
     width: *mut u32,
     height: *mut u32,
 ) -> dfn_status {
-    if width.is_null() || height.is_null() {
-        return DFN_STATUS_NULL_ARGUMENT;
-    }
     // SAFETY: per the contract.
     unsafe {
         with_engine(engine, |h| {
+            if width.is_null() || height.is_null() {
+                set_message(
+                    &mut h.last_error,
+                    format_args!("{} is NULL", if width.is_null() { "width" } else { "height" }),
+                );
+                return DFN_STATUS_NULL_ARGUMENT;
+            }
             let (w, hh) = h.engine.depth_size();
             width.write(w);
             height.write(hh);

@@ -11,6 +11,7 @@ use crate::memory::{self, MemoryStats};
 use crate::model::{GraphRunner, LoadedGraph, ModelSource};
 use crate::pose::{isometry_from_vec6, Trajectory};
 use crate::preprocess;
+use crate::thread_stats::{FrameThreads, Snapshot};
 use crate::worker::{worker_cores, Job, Worker};
 
 /// How to build an [`Engine`].
@@ -126,6 +127,9 @@ pub struct FrameResult {
     pub model_valid_depth_px: u32,
     /// The frame's intrinsics scaled to the depth output's resolution.
     pub model_intrinsics: Intrinsics,
+    /// Preemptions, page faults and migrations of the caller and both workers during this
+    /// frame: where a slow frame's time went.
+    pub threads: FrameThreads,
 }
 
 /// A graph runner is the job its worker runs.
@@ -352,6 +356,7 @@ impl Engine {
     /// [`EngineError::WorkerPanicked`] / [`EngineError::Poisoned`] after a panic.
     pub fn process(&mut self, frame: &Frame<'_>, out: &mut DepthOut<'_>) -> Result<FrameResult, EngineError> {
         let start = Instant::now();
+        let caller = Snapshot::now();
         let _fixed_memory = self.fixed_memory.then(memory::FixedScope::enter);
         let overflows_before = memory::overflow_count();
         if self.poisoned {
@@ -421,15 +426,20 @@ impl Engine {
         let depth_done = depth_started.and_then(|()| self.depth.finish());
         let pose_done = pose_started.map(|started| started.and_then(|()| self.pose.finish()));
         let collected = Instant::now();
+        let mut threads = FrameThreads::default();
         let depth_graph = match depth_done {
-            Ok(elapsed) => elapsed,
+            Ok((elapsed, counters)) => {
+                threads.depth = counters;
+                elapsed
+            }
             Err(e) => return Err(self.note_failure(e)),
         };
         let mut pose_vec6 = [0.0f32; 6];
         let pose_graph = match pose_done {
             None => Duration::ZERO,
             Some(Err(e)) => return Err(self.note_failure(e)),
-            Some(Ok(elapsed)) => {
+            Some(Ok((elapsed, counters))) => {
+                threads.pose = counters;
                 let raw = self.pose.job_mut()?.0.output();
                 for (dst, src) in pose_vec6.iter_mut().zip(raw) {
                     *dst = *src;
@@ -465,6 +475,7 @@ impl Engine {
         self.last_timestamp_us = Some(frame.timestamp_us);
         self.seq += 1;
 
+        threads.caller = caller.since();
         let end = Instant::now();
         Ok(FrameResult {
             seq: self.seq,
@@ -484,6 +495,7 @@ impl Engine {
             rejected_depth_px,
             model_valid_depth_px,
             model_intrinsics: frame.intrinsics.scaled(frame.size(), self.metadata.depth_size),
+            threads,
         })
     }
 

@@ -216,6 +216,14 @@ impl Frame<'_> {
 /// Largest sensor side accepted; keeps every index computation far from overflow.
 pub const MAX_SENSOR_SIDE_PX: u32 = 16_384;
 
+/// Elements a plane of `height` rows `stride` apart, the last `row_len` long, spans:
+/// `stride·(height − 1) + row_len`, or `None` when that overflows `usize`. The one size
+/// computation on input geometry, for the engine, the C ABI and the service.
+pub fn plane_len(stride: usize, height: u32, row_len: usize) -> Option<usize> {
+    let rows_before_last = (height as usize).checked_sub(1)?;
+    stride.checked_mul(rows_before_last)?.checked_add(row_len)
+}
+
 fn check_plane(
     plane: &'static str,
     width: u32,
@@ -233,7 +241,9 @@ fn check_plane(
     if stride < row_len {
         return Err(FrameError::StrideTooSmall { plane, stride, row_len });
     }
-    let needed = stride * (height as usize - 1) + row_len;
+    // A stride from a C caller or from shared memory can be anything: a product that
+    // overflows needs more memory than can exist, so it is a buffer that is too small.
+    let needed = plane_len(stride, height, row_len).unwrap_or(usize::MAX);
     if len < needed {
         return Err(FrameError::BufferTooSmall { plane, len, needed });
     }

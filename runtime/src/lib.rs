@@ -41,6 +41,8 @@ pub mod memory;
 mod model;
 pub mod pose;
 pub mod preprocess;
+pub mod profile;
+mod thread_stats;
 mod worker;
 
 pub use engine::{DepthOut, Engine, EngineConfig, FrameFlags, FrameResult, StageTimings};
@@ -48,3 +50,4 @@ pub use error::{EngineError, FrameError, GraphKind, ModelError};
 pub use frame::{DepthPixels, Frame, Intrinsics, RgbImage, SparseDepth, MAX_SENSOR_SIDE_PX};
 pub use model::ModelSource;
 pub use nalgebra;
+pub use thread_stats::{FrameThreads, ThreadCounters};

@@ -8,8 +8,8 @@
 //! Running (frame path): the input tensors live in `Arc`s that the runner keeps; tract gets
 //! a clone of each `Arc` (no copy, no allocation on our side) and drops it before `run`
 //! returns, so the next frame writes into the same memory. The outputs tract allocates are
-//! copied into a buffer made at init and dropped (design §8a; the fixed-memory issue
-//! replaces tract's per-op allocations).
+//! copied into a buffer made at init and dropped (design §8a); with fixed memory those
+//! per-op allocations come from the arena (`memory`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

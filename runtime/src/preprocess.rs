@@ -7,7 +7,7 @@
 //!   pixel is the coverage-weighted mean of the source pixels under it;
 //! - enlarging: bilinear with pixel centres at `i + 0.5`.
 
-use crate::frame::{RgbImage, SparseDepth};
+use crate::frame::{DepthPixels, RgbImage, SparseDepth};
 
 /// Calls `tap(source_index, weight)` for output index `o` of an axis resampled from
 /// `src_len` to `dst_len` samples. Weights sum to 1.
@@ -100,9 +100,54 @@ fn integer_ratio(src_w: usize, src_h: usize, dst_w: usize, dst_h: usize) -> Opti
     ((1..=16).contains(&k) && dst_w * k == src_w && dst_h * k == src_h).then_some(k)
 }
 
+/// Output columns handled per block by the integer-ratio paths: their accumulators live on
+/// the stack (no buffer whose size depends on the sensor), and a block's source bytes stay
+/// in L1 while its `k` rows are summed.
+const BLOCK: usize = 128;
+
 /// The k×k box average with integer sums: the same values as the general area path (up to
-/// f32 rounding), several times faster.
+/// f32 rounding), and a tight loop the compiler vectorises (a const `K` for the usual 2 and 4).
 fn rgb_box_to_normalised_chw(src: &RgbImage<'_>, k: usize, dst_w: usize, dst_h: usize, out: &mut [f32]) {
+    match k {
+        2 => rgb_box::<2>(src, dst_w, dst_h, out),
+        4 => rgb_box::<4>(src, dst_w, dst_h, out),
+        _ => rgb_box_any(src, k, dst_w, dst_h, out),
+    }
+}
+
+fn rgb_box<const K: usize>(src: &RgbImage<'_>, dst_w: usize, dst_h: usize, out: &mut [f32]) {
+    let plane = dst_w * dst_h;
+    let (r_plane, rest) = out.split_at_mut(plane.min(out.len()));
+    let (g_plane, b_plane) = rest.split_at_mut(plane.min(rest.len()));
+    let area = (K * K) as f32;
+    for y in 0..dst_h {
+        for x0 in (0..dst_w).step_by(BLOCK) {
+            let n = BLOCK.min(dst_w - x0);
+            let mut acc = [[0u16; 3]; BLOCK];
+            for sy in y * K..y * K + K {
+                let row = src.row(sy).get(3 * K * x0..3 * K * (x0 + n)).unwrap_or(&[]);
+                for (a, px) in acc.iter_mut().zip(row.chunks_exact(3 * K)) {
+                    for i in 0..K {
+                        for c in 0..3 {
+                            // K² · 255 ≤ 4080 fits u16
+                            a[c] += u16::from(px.get(3 * i + c).copied().unwrap_or(0));
+                        }
+                    }
+                }
+            }
+            let i = y * dst_w + x0;
+            for (c, plane) in [&mut *r_plane, &mut *g_plane, &mut *b_plane].into_iter().enumerate() {
+                let dst = plane.get_mut(i..i + n).unwrap_or(&mut []);
+                for (d, a) in dst.iter_mut().zip(&acc) {
+                    // sum/k² is exact in f32 (sum < 2²⁴), so k = 1 gives exactly normalise(pixel)
+                    *d = normalise(f32::from(a[c]) / area);
+                }
+            }
+        }
+    }
+}
+
+fn rgb_box_any(src: &RgbImage<'_>, k: usize, dst_w: usize, dst_h: usize, out: &mut [f32]) {
     let plane = dst_w * dst_h;
     let (r_plane, rest) = out.split_at_mut(plane.min(out.len()));
     let (g_plane, b_plane) = rest.split_at_mut(plane.min(rest.len()));
@@ -124,7 +169,6 @@ fn rgb_box_to_normalised_chw(src: &RgbImage<'_>, k: usize, dst_w: usize, dst_h: 
             let i = row_start + x;
             for (plane, sum) in [&mut *r_plane, &mut *g_plane, &mut *b_plane].into_iter().zip(acc) {
                 if let Some(dst) = plane.get_mut(i) {
-                    // sum/k² is exact in f32 (sum < 2²⁴), so k = 1 gives exactly normalise(pixel)
                     *dst = normalise(sum as f32 / area);
                 }
             }
@@ -146,6 +190,16 @@ pub fn sparse_depth_to_input(
     input_scale: f32,
     out: &mut [f32],
 ) -> u32 {
+    let (src_w, src_h) = (src.width as usize, src.height as usize);
+    match integer_ratio(src_w, src_h, dst_w, dst_h) {
+        Some(2) => return sparse_box_min::<2>(src, dst_w, dst_h, input_scale, out),
+        Some(4) => return sparse_box_min::<4>(src, dst_w, dst_h, input_scale, out),
+        _ => sparse_footprint_min(src, dst_w, dst_h, input_scale, out),
+    }
+}
+
+/// [`sparse_depth_to_input`] for any ratio: the minimum over each output pixel's footprint.
+fn sparse_footprint_min(src: &SparseDepth<'_>, dst_w: usize, dst_h: usize, input_scale: f32, out: &mut [f32]) -> u32 {
     let (src_w, src_h) = (src.width as usize, src.height as usize);
     let mut valid = 0;
     let mut cells = out.iter_mut();
@@ -175,9 +229,76 @@ pub fn sparse_depth_to_input(
     valid
 }
 
+/// [`sparse_depth_to_input`] for an exact `K`× reduction: the same nearest-surface rule on
+/// K×K blocks, as branch-free minima over whole source rows. For u16 depth the minimum is
+/// taken on the raw values (`raw / scale` is monotonic, so the result is the same), with
+/// missing (0) mapped above every valid value by `raw − 1` wrapping.
+fn sparse_box_min<const K: usize>(
+    src: &SparseDepth<'_>,
+    dst_w: usize,
+    dst_h: usize,
+    input_scale: f32,
+    out: &mut [f32],
+) -> u32 {
+    let mut valid = 0u32;
+    for y in 0..dst_h {
+        for x0 in (0..dst_w).step_by(BLOCK) {
+            let n = BLOCK.min(dst_w - x0);
+            let cells = out.get_mut(y * dst_w + x0..y * dst_w + x0 + n).unwrap_or(&mut []);
+            let source_rows = y * K..y * K + K;
+            let columns = K * x0..K * (x0 + n);
+            match src.pixels {
+                DepthPixels::U16 { data, scale } => {
+                    let mut nearest = [u16::MAX; BLOCK];
+                    for sy in source_rows {
+                        let row = data.get(sy * src.stride_px..).and_then(|r| r.get(columns.clone())).unwrap_or(&[]);
+                        for (m, block) in nearest.iter_mut().zip(row.chunks_exact(K)) {
+                            for &raw in block {
+                                *m = (*m).min(raw.wrapping_sub(1));
+                            }
+                        }
+                    }
+                    for (cell, &m) in cells.iter_mut().zip(&nearest) {
+                        *cell = if m == u16::MAX { 0.0 } else { f32::from(m + 1) / scale * input_scale };
+                        valid += u32::from(m != u16::MAX);
+                    }
+                }
+                DepthPixels::F32Metres { data } => {
+                    let mut nearest = [f32::INFINITY; BLOCK];
+                    for sy in source_rows {
+                        let row = data.get(sy * src.stride_px..).and_then(|r| r.get(columns.clone())).unwrap_or(&[]);
+                        for (m, block) in nearest.iter_mut().zip(row.chunks_exact(K)) {
+                            for &d in block {
+                                // NaN, ±inf, 0 and negative samples are missing
+                                let d = if d > 0.0 && d < f32::INFINITY { d } else { f32::INFINITY };
+                                *m = m.min(d);
+                            }
+                        }
+                    }
+                    for (cell, &m) in cells.iter_mut().zip(&nearest) {
+                        let found = m < f32::INFINITY;
+                        *cell = if found { m * input_scale } else { 0.0 };
+                        valid += u32::from(found);
+                    }
+                }
+            }
+        }
+    }
+    valid
+}
+
 /// Resamples a single-channel plane (`src_w`×`src_h`, row-major) to `dst_w`×`dst_h`
 /// (area when shrinking, bilinear when enlarging). Used for depth at sensor resolution.
 pub fn resample_plane(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
+    if dst_w >= src_w && dst_h >= src_h {
+        enlarge_plane(src, src_w, src_h, dst, dst_w, dst_h)
+    } else {
+        resample_per_pixel(src, src_w, src_h, dst, dst_w, dst_h)
+    }
+}
+
+/// [`resample_plane`] for any ratio, taps computed per output pixel.
+fn resample_per_pixel(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
     let mut cells = dst.iter_mut();
     for y in 0..dst_h {
         for x in 0..dst_w {
@@ -188,6 +309,50 @@ pub fn resample_plane(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], 
                 });
             });
             if let Some(cell) = cells.next() {
+                *cell = acc;
+            }
+        }
+    }
+}
+
+/// The (at most two) taps of an enlarging or equal axis as `(i0, i1, w0, w1)`; a missing
+/// second tap has weight 0 on `i0`.
+#[inline]
+fn linear_taps(o: usize, src_len: usize, dst_len: usize) -> (usize, usize, f32, f32) {
+    let mut taps = [(0usize, 0.0f32); 2];
+    let mut n = 0;
+    for_each_tap(o, src_len, dst_len, |i, w| {
+        if let Some(t) = taps.get_mut(n) {
+            *t = (i, w);
+            n += 1;
+        }
+    });
+    let [(i0, w0), (i1, w1)] = taps;
+    (i0, if n > 1 { i1 } else { i0 }, w0, w1)
+}
+
+/// [`resample_plane`] when neither axis shrinks (model depth → sensor resolution): bilinear,
+/// with each block's column taps computed once instead of once per pixel. The same sums in
+/// the same order as the general path, so the same values.
+fn enlarge_plane(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
+    for x0 in (0..dst_w).step_by(BLOCK) {
+        let n = BLOCK.min(dst_w - x0);
+        let mut columns = [(0usize, 0usize, 0.0f32, 0.0f32); BLOCK];
+        for (j, c) in columns.iter_mut().enumerate().take(n) {
+            *c = linear_taps(x0 + j, src_w, dst_w);
+        }
+        for y in 0..dst_h {
+            let (r0, r1, wy0, wy1) = linear_taps(y, src_h, dst_h);
+            let row0 = src.get(r0 * src_w..(r0 + 1) * src_w).unwrap_or(&[]);
+            let row1 = src.get(r1 * src_w..(r1 + 1) * src_w).unwrap_or(&[]);
+            let cells = dst.get_mut(y * dst_w + x0..y * dst_w + x0 + n).unwrap_or(&mut []);
+            for (cell, &(c0, c1, wx0, wx1)) in cells.iter_mut().zip(&columns) {
+                let at = |row: &[f32], i: usize| row.get(i).copied().unwrap_or(0.0);
+                let mut acc = 0.0f32;
+                acc += wy0 * wx0 * at(row0, c0);
+                acc += wy0 * wx1 * at(row0, c1);
+                acc += wy1 * wx0 * at(row1, c0);
+                acc += wy1 * wx1 * at(row1, c1);
                 *cell = acc;
             }
         }
@@ -263,6 +428,86 @@ mod tests {
             }
             let max = fast.iter().zip(&general).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
             assert!(max < 1e-5, "k={k}: {max}");
+        }
+    }
+
+    /// A depth pattern with every kind of sample: valid, missing, NaN, ±inf, negative.
+    fn awkward_depth(w: usize, h: usize) -> (Vec<f32>, Vec<u16>) {
+        // a scrambled index, so that blocks of every size see every mix
+        let r = |i: usize| ((i as u64).wrapping_mul(2_654_435_761) >> 8) % 23;
+        let f: Vec<f32> = (0..w * h)
+            .map(|i| match r(i) {
+                0 => 0.3 + (i % 13) as f32 * 0.77,
+                1 => f32::NAN,
+                2 => f32::INFINITY,
+                3 => -1.5,
+                4 => f32::NEG_INFINITY,
+                _ => 0.0,
+            })
+            .collect();
+        let u: Vec<u16> = (0..w * h).map(|i| if r(i) < 2 { (i * 977 % 65536) as u16 } else { 0 }).collect();
+        (f, u)
+    }
+
+    #[test]
+    fn sparse_block_fast_paths_equal_the_footprint_path() {
+        // widths above BLOCK·K exercise the column blocks; the stride adds row padding
+        let (w, h, stride) = (2 * 4 * BLOCK + 8, 16usize, 2 * 4 * BLOCK + 11);
+        let (f, u) = awkward_depth(stride, h);
+        for k in [2usize, 4] {
+            let (dw, dh) = (w / k, h / k);
+            for depth in [
+                SparseDepth {
+                    pixels: DepthPixels::F32Metres { data: &f },
+                    width: w as u32,
+                    height: h as u32,
+                    stride_px: stride,
+                },
+                SparseDepth {
+                    pixels: DepthPixels::U16 { data: &u, scale: 5000.0 },
+                    width: w as u32,
+                    height: h as u32,
+                    stride_px: stride,
+                },
+            ] {
+                let (mut fast, mut general) = (vec![7.0f32; dw * dh], vec![7.0f32; dw * dh]);
+                let n_fast = sparse_depth_to_input(&depth, dw, dh, 1.0 / 15.0, &mut fast);
+                let n_general = sparse_footprint_min(&depth, dw, dh, 1.0 / 15.0, &mut general);
+                assert_eq!(n_fast, n_general, "k={k}");
+                assert!(n_fast > 0 && (n_fast as usize) < dw * dh, "k={k}: pattern must mix valid and missing");
+                assert_eq!(
+                    fast.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    general.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    "k={k}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn enlarging_fast_path_equals_the_per_pixel_path() {
+        for (sw, sh, dw, dh) in
+            [(320usize, 240usize, 640usize, 480usize), (3, 2, 5, 4), (200, 10, 300, 10), (7, 7, 7, 7)]
+        {
+            let src: Vec<f32> = (0..sw * sh).map(|i| 0.5 + ((i * 7919) % 1000) as f32 * 0.013).collect();
+            let (mut fast, mut general) = (vec![0.0f32; dw * dh], vec![0.0f32; dw * dh]);
+            resample_plane(&src, sw, sh, &mut fast, dw, dh);
+            resample_per_pixel(&src, sw, sh, &mut general, dw, dh);
+            assert_eq!(fast, general, "{sw}x{sh} -> {dw}x{dh}");
+        }
+    }
+
+    #[test]
+    fn rgb_box_paths_agree_for_every_k() {
+        let (w, h) = (3 * 4 * BLOCK + 12, 12usize);
+        let data: Vec<u8> = (0..w * h * 3).map(|i| ((i * 37) % 256) as u8).collect();
+        let img = RgbImage::packed(&data, w as u32, h as u32);
+        for k in [2usize, 3, 4] {
+            let (dw, dh) = (w / k, h / k);
+            let (mut fast, mut any) = (vec![0.0f32; 3 * dw * dh], vec![0.0f32; 3 * dw * dh]);
+            rgb_box_to_normalised_chw(&img, k, dw, dh, &mut fast);
+            rgb_box_any(&img, k, dw, dh, &mut any);
+            assert_eq!(fast, any, "k={k}");
         }
     }
 

@@ -16,6 +16,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use crate::error::{EngineError, GraphKind};
+use crate::memory::{FixedScope, LaneLease};
+use crate::thread_stats::{Snapshot, ThreadCounters};
 
 /// A one-value handoff between two threads that can be closed. Waiting is a futex wait:
 /// no allocation, ever.
@@ -72,9 +74,17 @@ impl<T> Slot<T> {
     }
 }
 
+/// What the engine sends a worker: its job to run, or to drop on the worker's own thread
+/// when the engine goes (so the blocks the job's graph state holds go back to the worker's
+/// lane of the fixed pool, for the next engine's worker).
+enum ToWorker<J> {
+    Run(Box<J>),
+    Retire(Box<J>),
+}
+
 /// The two slots between the engine and one worker.
 struct Handoff<J> {
-    to_worker: Slot<Box<J>>,
+    to_worker: Slot<ToWorker<J>>,
     from_worker: Slot<Done<J>>,
 }
 
@@ -98,6 +108,7 @@ struct Done<J> {
     job: Box<J>,
     result: Result<(), EngineError>,
     elapsed: Duration,
+    counters: ThreadCounters,
 }
 
 /// A worker thread and its one job. The job is either idle here (the engine fills its
@@ -107,6 +118,9 @@ pub(crate) struct Worker<J: Job> {
     idle: Option<Box<J>>,
     handoff: Arc<Handoff<J>>,
     thread: Option<JoinHandle<()>>,
+    /// The thread's lane of the fixed pool; given back after the thread has ended (fields
+    /// drop after `Drop::drop`, which joins it).
+    _lane: Option<LaneLease>,
 }
 
 impl<J: Job> Worker<J> {
@@ -120,6 +134,10 @@ impl<J: Job> Worker<J> {
     ) -> Result<Self, EngineError> {
         let handoff = Arc::new(Handoff::<J> { to_worker: Slot::new(), from_worker: Slot::new() });
         let theirs = CloseOnExit(Arc::clone(&handoff));
+        // Leased here, on the spawning thread, so engines built one after the other get their
+        // workers' lanes in the same order whatever the threads' start-up timing.
+        let lane = fixed_memory.then(LaneLease::acquire);
+        let lane_id = lane.as_ref().map(LaneLease::id);
         let thread = std::thread::Builder::new()
             .name(format!("dfn-{graph}"))
             .spawn(move || {
@@ -130,21 +148,33 @@ impl<J: Job> Worker<J> {
                         log::warn!("{graph} worker: could not pin to core {}", core.id);
                     }
                 }
-                let _fixed_memory = fixed_memory.then(crate::memory::FixedScope::enter);
+                let _fixed_memory = lane_id.map(FixedScope::enter_leased);
                 let handoff = &theirs.0;
-                while let Some(mut job) = handoff.to_worker.take() {
+                while let Some(message) = handoff.to_worker.take() {
+                    let mut job = match message {
+                        ToWorker::Run(job) => job,
+                        ToWorker::Retire(job) => {
+                            let _ = catch_unwind(AssertUnwindSafe(move || drop(job)));
+                            break;
+                        }
+                    };
                     let start = Instant::now();
+                    let counters = Snapshot::now();
                     let result = match catch_unwind(AssertUnwindSafe(|| job.run())) {
                         Ok(r) => r,
                         Err(_) => Err(EngineError::WorkerPanicked { graph }),
                     };
-                    if handoff.from_worker.put(Done { job, result, elapsed: start.elapsed() }).is_err() {
+                    if handoff
+                        .from_worker
+                        .put(Done { job, result, elapsed: start.elapsed(), counters: counters.since() })
+                        .is_err()
+                    {
                         break;
                     }
                 }
             })
             .map_err(|source| EngineError::Spawn { graph, source })?;
-        Ok(Self { graph, idle: Some(job), handoff, thread: Some(thread) })
+        Ok(Self { graph, idle: Some(job), handoff, thread: Some(thread), _lane: lane })
     }
 
     /// The idle job, to fill inputs or read outputs. Fails only if the job was lost with
@@ -159,23 +189,29 @@ impl<J: Job> Worker<J> {
         let Some(job) = self.idle.take() else {
             return Err(gone);
         };
-        self.handoff.to_worker.put(job).map_err(|job| {
+        self.handoff.to_worker.put(ToWorker::Run(job)).map_err(|message| {
+            let (ToWorker::Run(job) | ToWorker::Retire(job)) = message;
             self.idle = Some(job);
             gone
         })
     }
 
-    /// Waits for the started job; it is idle again afterwards. Returns its run time.
-    pub fn finish(&mut self) -> Result<Duration, EngineError> {
+    /// Waits for the started job; it is idle again afterwards. Returns its run time and
+    /// what happened to the worker thread meanwhile.
+    pub fn finish(&mut self) -> Result<(Duration, ThreadCounters), EngineError> {
         let done = self.handoff.from_worker.take().ok_or(EngineError::WorkerPanicked { graph: self.graph })?;
         self.idle = Some(done.job);
-        done.result.map(|()| done.elapsed)
+        done.result.map(|()| (done.elapsed, done.counters))
     }
 }
 
 impl<J: Job> Drop for Worker<J> {
     fn drop(&mut self) {
-        // Closing the job slot ends the worker's loop.
+        // The job is dropped on the worker's thread; closing the slot ends the loop either way
+        // (a worker that already ended gives the job back, and it is dropped here).
+        if let Some(job) = self.idle.take() {
+            drop(self.handoff.to_worker.put(ToWorker::Retire(job)));
+        }
         self.handoff.to_worker.close();
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();

@@ -8,7 +8,10 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::{assert_same_result, connect, in_process, info, publish, unique_name, ServiceProcess};
-use dfinenet_ffi::{DFN_STATUS_FRAME_SIZE, DFN_STATUS_NO_VALID_DEPTH, DFN_STATUS_PROTOCOL, DFN_STATUS_TIMESTAMP};
+use dfinenet_ffi::{
+    DFN_STATUS_FRAME_BUFFER, DFN_STATUS_FRAME_SIZE, DFN_STATUS_NO_VALID_DEPTH, DFN_STATUS_PROTOCOL,
+    DFN_STATUS_TIMESTAMP,
+};
 use dfinenet_tests::Reference;
 
 // The product's allocator: the in-process reference engine reserves fixed memory as the service does.
@@ -43,11 +46,18 @@ fn malformed_frames_get_error_results_and_the_next_good_frame_is_served() {
     let r = Reference::load();
     let mut client = connect(&name);
     type Edit<'a> = &'a dyn Fn(&mut dfinenet_transport::protocol::dfn_shm_frame_header);
-    let bad: [(&str, i32, Edit); 4] = [
+    // strides whose stride·(height − 1) + row wraps around 64 bits
+    let wrap_rgb = |h: &mut dfinenet_transport::protocol::dfn_shm_frame_header| {
+        h.rgb_stride_bytes = u64::MAX / u64::from(h.height - 1) + 1
+    };
+    let bad: [(&str, i32, Edit); 7] = [
         ("unknown depth format", DFN_STATUS_PROTOCOL, &|h| h.depth_format = 77),
         ("protocol version", DFN_STATUS_PROTOCOL, &|h| h.protocol_version = 2),
         ("larger than the service accepts", DFN_STATUS_FRAME_SIZE, &|h| h.width = 100_000),
         ("timestamp not after the previous", DFN_STATUS_TIMESTAMP, &|h| h.timestamp_us = 1),
+        ("rgb stride of u64::MAX", DFN_STATUS_FRAME_BUFFER, &|h| h.rgb_stride_bytes = u64::MAX),
+        ("rgb stride that wraps at the last row", DFN_STATUS_FRAME_BUFFER, &wrap_rgb),
+        ("depth stride that wraps", DFN_STATUS_FRAME_BUFFER, &|h| h.depth_stride_px = u64::MAX / 2 + 1),
     ];
     let mut k = 0;
     for (what, status, edit) in bad {

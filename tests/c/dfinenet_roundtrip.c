@@ -63,6 +63,16 @@ static void check_bad_arguments(dfn_engine *engine, const dfn_frame *good, float
     bad = *good;
     bad.rgb_len -= 1;
     EXPECT(dfn_engine_process(engine, &bad, &out, &result), DFN_STATUS_FRAME_BUFFER);
+    /* strides whose stride * (height - 1) + row wraps around size_t: too small a buffer */
+    const size_t wrapping[3] = {SIZE_MAX, SIZE_MAX / (good->height - 1) + 1, SIZE_MAX / 2 + 1};
+    for (int i = 0; i < 3; i++) {
+        bad = *good;
+        bad.rgb_stride_bytes = wrapping[i];
+        EXPECT(dfn_engine_process(engine, &bad, &out, &result), DFN_STATUS_FRAME_BUFFER);
+        bad = *good;
+        bad.depth_stride_px = wrapping[i];
+        EXPECT(dfn_engine_process(engine, &bad, &out, &result), DFN_STATUS_FRAME_BUFFER);
+    }
     bad = *good;
     bad.depth_scale = -1.0f;
     EXPECT(dfn_engine_process(engine, &bad, &out, &result), DFN_STATUS_DEPTH_SCALE);

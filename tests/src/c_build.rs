@@ -85,4 +85,22 @@ pub fn compile(compiler: &str, std: &str, sources: &[&str], extra: &[&str], out:
     }
     cmd.args(extra).arg(&lib.0).args(&lib.1).arg("-o").arg(out);
     run(&mut cmd);
+    assert_stack_not_executable(out);
+}
+
+/// Fails unless `program`'s `GNU_STACK` program header is read-write without execute: a
+/// static library with an object lacking `.note.GNU-stack` silently makes the whole
+/// program's stack executable (the workspace's `.cargo/config.toml` has the assembler mark
+/// tract's assembly objects).
+pub fn assert_stack_not_executable(program: &Path) {
+    let out = run(Command::new("readelf").args(["--program-headers", "--wide"]).arg(program));
+    let headers = String::from_utf8_lossy(&out.stdout);
+    let stack = headers
+        .lines()
+        .find(|l| l.trim_start().starts_with("GNU_STACK"))
+        .unwrap_or_else(|| panic!("{}: no GNU_STACK header (executable stack by default)", program.display()));
+    // the flags column: "RW " or "RWE", just before the alignment
+    let flags: Vec<&str> = stack.split_whitespace().collect();
+    let flag_field = flags.get(flags.len().saturating_sub(2)).copied().unwrap_or("");
+    assert!(!flag_field.contains('E'), "{}: executable stack: {stack}", program.display());
 }

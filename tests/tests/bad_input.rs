@@ -95,6 +95,34 @@ fn depth_buffer_too_small_and_stride_too_small() {
     );
 }
 
+/// Strides whose size computation `stride·(height − 1) + row` wraps around `usize`: before the
+/// checked arithmetic, `SIZE_MAX` (or `SIZE_MAX/(height − 1) + 1`) on a correctly sized buffer
+/// was accepted and rows ≥ 1 read as empty.
+fn overflowing_strides(height: u32) -> [usize; 3] {
+    let rows = height as usize - 1;
+    [usize::MAX, usize::MAX / rows + 1, usize::MAX / 2 + 1]
+}
+
+#[test]
+fn rgb_stride_that_overflows_the_size_computation() {
+    for stride in overflowing_strides(Reference::load().height) {
+        refused_without_side_effects(
+            |r| (Frame { rgb: RgbImage { stride_bytes: stride, ..later(r).rgb }, ..later(r) }, false),
+            |e| matches!(e, EngineError::Frame(FrameError::BufferTooSmall { plane: "rgb", needed: usize::MAX, .. })),
+        );
+    }
+}
+
+#[test]
+fn depth_stride_that_overflows_the_size_computation() {
+    for stride in overflowing_strides(Reference::load().height) {
+        refused_without_side_effects(
+            |r| (Frame { depth: SparseDepth { stride_px: stride, ..later(r).depth }, ..later(r) }, false),
+            |e| matches!(e, EngineError::Frame(FrameError::BufferTooSmall { plane: "depth", needed: usize::MAX, .. })),
+        );
+    }
+}
+
 #[test]
 fn depth_not_registered_to_rgb() {
     refused_without_side_effects(

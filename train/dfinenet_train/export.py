@@ -26,6 +26,7 @@ import torch
 from . import CONTRACT_VERSION, sensors
 from .data import TumSequence, pose_input, resize_depth, resize_rgb8
 from .model import DFineNet
+from .onnx_passes import constant_resize_scales
 from .train import load_model
 
 OPSET = 17
@@ -78,6 +79,7 @@ def _to_onnx(module: torch.nn.Module, args: tuple, inputs: list[str], outputs: l
     del m.metadata_props[:]
     for k, v in meta.items():
         m.metadata_props.add(key=k, value=v)
+    constant_resize_scales(m)  # tract's fast upsampling (design §8a)
     left = [n.op_type for n in m.graph.node if n.op_type == "BatchNormalization"]
     if left:
         raise RuntimeError(f"{name}: {len(left)} BatchNormalization nodes were not folded")

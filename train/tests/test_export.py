@@ -42,6 +42,16 @@ def _ort_outputs(folder):
     return out
 
 
+def _assert_constant_resize_scales(g):
+    """Every Resize gets constant scales, never a size computed in the graph (tract lowers only
+    the former to its fast upsampling)."""
+    consts = {t.name for t in g.graph.initializer}
+    for n in g.graph.node:
+        if n.op_type == "Resize":
+            assert len(n.input) == 3 and n.input[2] in consts, f"{n.name}: {list(n.input)}"
+    assert not [n for n in g.graph.node if n.op_type == "Shape"]
+
+
 def test_fresh_export_matches_pytorch_in_onnxruntime(sim_sequence, tmp_path):
     torch.manual_seed(1)
     model = DFineNet("realtime")
@@ -58,6 +68,7 @@ def test_fresh_export_matches_pytorch_in_onnxruntime(sim_sequence, tmp_path):
         assert meta["dfinenet.graph"] == graph and meta["dfinenet.depth_height"] == "240" and meta["dfinenet.pose_width"] == "160"
         assert g.opset_import[0].version == 17
         assert not [n for n in g.graph.node if n.op_type == "BatchNormalization"]
+        _assert_constant_resize_scales(g)
     assert [o.name for o in onnx.load(str(pose_path)).graph.output] == ["pose"]
     assert max(_ort_outputs(tmp_path)) < 1e-4
 
@@ -65,3 +76,4 @@ def test_fresh_export_matches_pytorch_in_onnxruntime(sim_sequence, tmp_path):
 def test_shipped_model_matches_its_pytorch_reference_in_onnxruntime():
     assert (SHIPPED / "depth.onnx").exists(), "models/dfinenet-rt is missing"
     assert max(_ort_outputs(SHIPPED)) < 1e-4
+    _assert_constant_resize_scales(onnx.load(str(SHIPPED / "depth.onnx")))

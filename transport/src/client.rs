@@ -10,7 +10,7 @@
 //! ```
 //!
 //! Real-time: `connect` allocates (ports, shared memory); `loan`, `publish`, `wait_result`
-//! make no heap allocation of their own (iceoryx2's loan makes one small one, design §8a) and
+//! make no heap allocation of their own (iceoryx2's loan makes one small one, design §8) and
 //! never block longer than the timeout given.
 
 use std::mem::MaybeUninit;

@@ -1,8 +1,12 @@
 //! Frame latency of the engine on 2 cores: a simulated 640×480 sequence streamed through
-//! the Rust API or the C API, paced at camera rate or flat out, after warm-up. Reports
-//! p50/p90/p99/p99.9/max and jitter from an HDR histogram, CPU time per frame, peak RSS and
-//! the machine; writes JSON; prints PASS/FAIL against `benches/latency_budget.json` and exits
-//! 1 on FAIL (not in `--smoke` mode, which only checks that everything runs).
+//! the Rust API or the C API, paced at camera rate or flat out, after warm-up, in several
+//! runs (default 5). Reports each run's p50/p90/p99/p99.9/max and jitter from an HDR
+//! histogram, and for the Rust API where the slowest 1 % of frames lost their time
+//! (preemption, page faults or migration of the caller and either worker); then the median
+//! p50 and the worst p99/p99.9/max over the runs, CPU time per frame, peak RSS and the
+//! machine; writes JSON; prints PASS only if every run's p99 is within
+//! `benches/latency_budget.json`'s `pass_p99_ms` and exits 1 on FAIL (not in `--smoke`
+//! mode, which only checks that everything runs).
 //!
 //! `$CARGO_TARGET_DIR/release/latency --api rust --pace flat` (after `cargo build --release --workspace --bins`;
 //! `scripts/bench-report.sh` runs the whole set). Default graphs: the shipped model.
@@ -14,7 +18,9 @@ use std::time::{Duration, Instant};
 use clap::{Parser, ValueEnum};
 use dfinenet_benches::machine::{peak_rss_mib, process_cpu_seconds, Machine};
 use dfinenet_benches::recorded::{record, Recorded};
-use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth};
+use dfinenet_runtime::{
+    DepthOut, Engine, EngineConfig, Frame, FrameThreads, Intrinsics, ModelSource, RgbImage, SparseDepth,
+};
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
@@ -72,9 +78,12 @@ struct Args {
     /// Budget and defaults.
     #[arg(long, default_value_os_t = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/latency_budget.json")))]
     config: PathBuf,
-    /// Measured frames (default from the config).
+    /// Measured frames per run (default from the config).
     #[arg(long)]
     frames: Option<u64>,
+    /// Runs, each of `frames` frames (default from the config); PASS only if every run passes.
+    #[arg(long)]
+    runs: Option<u64>,
     /// Pin the engine's workers to cores.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pin: bool,
@@ -89,6 +98,8 @@ struct Args {
 #[derive(Deserialize)]
 struct Budget {
     budget_p99_ms: f64,
+    pass_p99_ms: f64,
+    runs: u64,
     sensor_width: u32,
     sensor_height: u32,
     warmup_frames: u64,
@@ -164,7 +175,14 @@ impl Driver {
 
     /// Runs one frame; returns the time inside the graphs when the API reports stage timings
     /// (the Rust API: whole call minus our pre- and postprocessing).
-    fn process(&mut self, f: &Recorded, w: u32, h: u32, ts: u64, out: &mut [f32]) -> Result<Option<Duration>, String> {
+    fn process(
+        &mut self,
+        f: &Recorded,
+        w: u32,
+        h: u32,
+        ts: u64,
+        out: &mut [f32],
+    ) -> Result<Option<(Duration, FrameThreads)>, String> {
         let intrinsics = Intrinsics {
             fx_px: 517.3 * f64::from(w) / 640.0,
             fy_px: 516.5 * f64::from(h) / 480.0,
@@ -180,7 +198,10 @@ impl Driver {
                     intrinsics,
                 };
                 e.process(&frame, &mut DepthOut { model_res: out, sensor_res: None })
-                    .map(|r| Some(r.timings.total.saturating_sub(r.timings.preprocess + r.timings.postprocess)))
+                    .map(|r| {
+                        let t = r.timings;
+                        Some((t.total.saturating_sub(t.preprocess + t.postprocess), r.threads))
+                    })
                     .map_err(|e| e.to_string())
             }
             Driver::C(e) => {
@@ -232,6 +253,82 @@ impl Drop for Driver {
     }
 }
 
+/// Quantiles of one run.
+#[derive(Serialize, Clone)]
+struct RunStats {
+    p50_ms: f64,
+    p90_ms: f64,
+    p99_ms: f64,
+    p999_ms: f64,
+    max_ms: f64,
+    mean_ms: f64,
+    jitter_std_ms: f64,
+    /// Inside the two graphs (run concurrently), Rust API only.
+    graphs_p50_ms: Option<f64>,
+    graphs_p99_ms: Option<f64>,
+    cpu_ms_per_frame: f64,
+    /// Where the slow frames' time went (Rust API only).
+    tail: Option<TailCauses>,
+    verdict: String,
+}
+
+/// How often a thread of the frame was preempted, faulted or migrated: over the frames above
+/// the run's p99, and over all frames, as fractions.
+#[derive(Serialize, Clone, Default)]
+struct TailCauses {
+    slow_frames: usize,
+    slow: ThreadShares,
+    all: ThreadShares,
+}
+
+#[derive(Serialize, Clone, Default)]
+struct ThreadShares {
+    depth_preempted: f64,
+    pose_preempted: f64,
+    caller_preempted: f64,
+    any_page_fault: f64,
+    any_migrated: f64,
+}
+
+impl ThreadShares {
+    fn of<'a>(frames: impl Iterator<Item = &'a FrameThreads>) -> Self {
+        let (mut n, mut s) = (0usize, [0usize; 5]);
+        for t in frames {
+            n += 1;
+            let all = [t.caller, t.depth, t.pose];
+            let hits = [
+                t.depth.involuntary_switches > 0,
+                t.pose.involuntary_switches > 0,
+                t.caller.involuntary_switches > 0,
+                all.iter().any(|c| c.minor_faults + c.major_faults > 0),
+                all.iter().any(|c| c.migrated),
+            ];
+            for (count, hit) in s.iter_mut().zip(hits) {
+                *count += usize::from(hit);
+            }
+        }
+        let f = |k: usize| if n == 0 { 0.0 } else { k as f64 / n as f64 };
+        Self {
+            depth_preempted: f(s[0]),
+            pose_preempted: f(s[1]),
+            caller_preempted: f(s[2]),
+            any_page_fault: f(s[3]),
+            any_migrated: f(s[4]),
+        }
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "depth worker preempted {:.0} %, pose worker {:.0} %, caller {:.0} %, page faults {:.0} %, migrations {:.0} %",
+            100.0 * self.depth_preempted,
+            100.0 * self.pose_preempted,
+            100.0 * self.caller_preempted,
+            100.0 * self.any_page_fault,
+            100.0 * self.any_migrated
+        )
+    }
+}
+
 #[derive(Serialize)]
 struct Report {
     api: Api,
@@ -246,23 +343,107 @@ struct Report {
     depth_size: [u32; 2],
     warmup_frames: u64,
     frames: u64,
+    /// Every run of `frames` frames, in order (one engine, warmed up once).
+    runs: Vec<RunStats>,
+    /// Median over the runs.
     p50_ms: f64,
-    /// Inside the two graphs (run concurrently), Rust API only.
     graphs_p50_ms: Option<f64>,
-    graphs_p99_ms: Option<f64>,
     p90_ms: f64,
+    /// Worst over the runs.
     p99_ms: f64,
+    graphs_p99_ms: Option<f64>,
     p999_ms: f64,
     max_ms: f64,
+    /// Median over the runs.
     mean_ms: f64,
     jitter_std_ms: f64,
     jitter_p99_minus_p50_ms: f64,
     cpu_ms_per_frame: f64,
     peak_rss_mib: f64,
     budget_p99_ms: f64,
+    /// Each run's p99 must be at most this for PASS (the budget less its headroom).
+    pass_p99_ms: f64,
     verdict: String,
     machine: Machine,
     unix_time_s: u64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+fn worst(v: impl Iterator<Item = f64>) -> f64 {
+    v.fold(0.0, f64::max)
+}
+
+/// One measured run of `frames` frames.
+fn measure(
+    driver: &mut Driver,
+    args: &Args,
+    budget: &Budget,
+    recorded: &[Recorded],
+    ts: &mut u64,
+    out: &mut [f32],
+    frames: u64,
+) -> Result<RunStats, Box<dyn std::error::Error>> {
+    let (w, h) = (budget.sensor_width, budget.sensor_height);
+    let period = Duration::from_secs_f64(1.0 / budget.camera_rate_hz);
+    let mut hist = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
+    let mut graphs = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
+    let mut per_frame: Vec<(u64, FrameThreads)> = Vec::with_capacity(frames as usize);
+    let cpu0 = process_cpu_seconds();
+    let start = Instant::now();
+    for k in 0..frames {
+        if let Pace::Camera = args.pace {
+            let due = start + period * k as u32;
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+        *ts += period.as_micros() as u64;
+        let t0 = Instant::now();
+        let inside = driver.process(&recorded[k as usize % recorded.len()], w, h, *ts, out)?;
+        let us = t0.elapsed().as_micros().max(1) as u64;
+        hist.record(us)?;
+        if let Some((g, threads)) = inside {
+            graphs.record(g.as_micros().max(1) as u64)?;
+            per_frame.push((us, threads));
+        }
+    }
+    let cpu = process_cpu_seconds() - cpu0;
+    let ms = |q: f64| hist.value_at_quantile(q) as f64 / 1000.0;
+    let p99 = ms(0.99);
+    let tail = (!per_frame.is_empty()).then(|| {
+        let cut = hist.value_at_quantile(0.99);
+        let slow: Vec<&FrameThreads> = per_frame.iter().filter(|(us, _)| *us > cut).map(|(_, t)| t).collect();
+        TailCauses {
+            slow_frames: slow.len(),
+            slow: ThreadShares::of(slow.into_iter()),
+            all: ThreadShares::of(per_frame.iter().map(|(_, t)| t)),
+        }
+    });
+    let verdict = if args.smoke {
+        "SMOKE (not judged)"
+    } else if p99 <= budget.pass_p99_ms {
+        "PASS"
+    } else {
+        "FAIL"
+    };
+    Ok(RunStats {
+        p50_ms: ms(0.5),
+        p90_ms: ms(0.9),
+        p99_ms: p99,
+        p999_ms: ms(0.999),
+        max_ms: hist.max() as f64 / 1000.0,
+        mean_ms: hist.mean() / 1000.0,
+        jitter_std_ms: hist.stdev() / 1000.0,
+        graphs_p50_ms: (!graphs.is_empty()).then(|| graphs.value_at_quantile(0.5) as f64 / 1000.0),
+        graphs_p99_ms: (!graphs.is_empty()).then(|| graphs.value_at_quantile(0.99) as f64 / 1000.0),
+        cpu_ms_per_frame: 1000.0 * cpu / frames.max(1) as f64,
+        tail,
+        verdict: verdict.into(),
+    })
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -273,45 +454,60 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let pose = args.pose.clone().unwrap_or_else(|| shipped.join("pose.onnx"));
     let (w, h) = (budget.sensor_width, budget.sensor_height);
     let frames = args.frames.unwrap_or(budget.frames);
+    let runs = args.runs.unwrap_or(budget.runs).max(1);
     let recorded = record(w, h, 16)?;
     let mut driver = Driver::new(args.api, args.memory, &depth, &pose, args.pin)?;
     let (mw, mh) = driver.model_size();
     let mut out = vec![0.0f32; (mw * mh) as usize];
     let period = Duration::from_secs_f64(1.0 / budget.camera_rate_hz);
-    let mut hist = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
-    let mut graphs = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
     let mut ts = 1_000_000u64;
     for k in 0..budget.warmup_frames {
         ts += period.as_micros() as u64;
         driver.process(&recorded[k as usize % recorded.len()], w, h, ts, &mut out)?;
     }
-    let cpu0 = process_cpu_seconds();
-    let start = Instant::now();
-    for k in 0..frames {
-        if let Pace::Camera = args.pace {
-            let due = start + period * k as u32;
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
-            }
+    let machine = Machine::probe();
+    println!(
+        "latency {:?} API, {:?} pace, {:?} memory, {}x{} -> depth {}x{}, {} runs of {} frames after {} warm-up, on {} ({} cores, {})",
+        args.api,
+        args.pace,
+        args.memory,
+        w,
+        h,
+        mw,
+        mh,
+        runs,
+        frames,
+        budget.warmup_frames,
+        machine.cpu_model,
+        machine.cores,
+        machine.simd_flags.join(" ")
+    );
+    let mut all = Vec::with_capacity(runs as usize);
+    for run in 1..=runs {
+        let r = measure(&mut driver, &args, &budget, &recorded, &mut ts, &mut out, frames)?;
+        println!(
+            "  run {run}: p50 {:.2} ms  p90 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}  jitter σ {:.2}  CPU {:.2} ms/frame  {}",
+            r.p50_ms, r.p90_ms, r.p99_ms, r.p999_ms, r.max_ms, r.jitter_std_ms, r.cpu_ms_per_frame, r.verdict
+        );
+        if let Some(t) = &r.tail {
+            println!("    {} frames above p99: {}", t.slow_frames, t.slow.describe());
+            println!("    all frames:            {}", t.all.describe());
         }
-        ts += period.as_micros() as u64;
-        let t0 = Instant::now();
-        let in_graphs = driver.process(&recorded[k as usize % recorded.len()], w, h, ts, &mut out)?;
-        hist.record(t0.elapsed().as_micros().max(1) as u64)?;
-        if let Some(g) = in_graphs {
-            graphs.record(g.as_micros().max(1) as u64)?;
-        }
+        all.push(r);
     }
-    let cpu = process_cpu_seconds() - cpu0;
-    let ms = |q: f64| hist.value_at_quantile(q) as f64 / 1000.0;
-    let p99 = ms(0.99);
+    let med = |f: fn(&RunStats) -> f64| median(all.iter().map(f).collect());
+    let p50 = med(|r| r.p50_ms);
+    let p99 = worst(all.iter().map(|r| r.p99_ms));
+    let judged = all.iter().all(|r| r.verdict == "PASS");
     let verdict = if args.smoke {
         "SMOKE (not judged)"
-    } else if p99 <= budget.budget_p99_ms {
+    } else if judged {
         "PASS"
     } else {
         "FAIL"
     };
+    let graphs_p50 = all.iter().map(|r| r.graphs_p50_ms).collect::<Option<Vec<f64>>>().map(median);
+    let graphs_p99 = all.iter().map(|r| r.graphs_p99_ms).collect::<Option<Vec<f64>>>().map(|v| worst(v.into_iter()));
     let report = Report {
         api: args.api,
         pace: args.pace,
@@ -324,47 +520,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         depth_size: [mw, mh],
         warmup_frames: budget.warmup_frames,
         frames,
-        p50_ms: ms(0.5),
-        graphs_p50_ms: (!graphs.is_empty()).then(|| graphs.value_at_quantile(0.5) as f64 / 1000.0),
-        graphs_p99_ms: (!graphs.is_empty()).then(|| graphs.value_at_quantile(0.99) as f64 / 1000.0),
-        p90_ms: ms(0.9),
+        p50_ms: p50,
+        graphs_p50_ms: graphs_p50,
+        p90_ms: med(|r| r.p90_ms),
         p99_ms: p99,
-        p999_ms: ms(0.999),
-        max_ms: hist.max() as f64 / 1000.0,
-        mean_ms: hist.mean() / 1000.0,
-        jitter_std_ms: hist.stdev() / 1000.0,
-        jitter_p99_minus_p50_ms: p99 - ms(0.5),
-        cpu_ms_per_frame: 1000.0 * cpu / frames.max(1) as f64,
+        graphs_p99_ms: graphs_p99,
+        p999_ms: worst(all.iter().map(|r| r.p999_ms)),
+        max_ms: worst(all.iter().map(|r| r.max_ms)),
+        mean_ms: med(|r| r.mean_ms),
+        jitter_std_ms: med(|r| r.jitter_std_ms),
+        jitter_p99_minus_p50_ms: p99 - p50,
+        cpu_ms_per_frame: med(|r| r.cpu_ms_per_frame),
         peak_rss_mib: peak_rss_mib(),
         budget_p99_ms: budget.budget_p99_ms,
+        pass_p99_ms: budget.pass_p99_ms,
         verdict: verdict.into(),
-        machine: Machine::probe(),
+        machine,
         unix_time_s: std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs()),
+        runs: all,
     };
     println!(
-        "latency {:?} API, {:?} pace, {:?} memory, {}x{} -> depth {}x{}, {} frames after {} warm-up, on {} ({} cores, {})",
-        report.api,
-        report.pace,
-        report.memory,
-        w,
-        h,
-        mw,
-        mh,
-        frames,
-        budget.warmup_frames,
-        report.machine.cpu_model,
-        report.machine.cores,
-        report.machine.simd_flags.join(" ")
-    );
-    println!(
-        "  p50 {:.2} ms  p90 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}  mean {:.2}  jitter σ {:.2} ms",
-        report.p50_ms,
-        report.p90_ms,
-        report.p99_ms,
-        report.p999_ms,
-        report.max_ms,
-        report.mean_ms,
-        report.jitter_std_ms
+        "  over {} runs: p50 {:.2} ms (median)  p99 {:.2}  p99.9 {:.2}  max {:.2} (worst)",
+        runs, report.p50_ms, report.p99_ms, report.p999_ms, report.max_ms
     );
     println!("  CPU {:.2} ms/frame, peak RSS {:.1} MiB", report.cpu_ms_per_frame, report.peak_rss_mib);
     if report.fixed_memory_reserved_bytes > 0 {
@@ -374,7 +551,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             report.fixed_memory_high_water_bytes as f64 / 1048576.0
         );
     }
-    println!("  budget p99 <= {:.1} ms: {}", budget.budget_p99_ms, verdict);
+    println!(
+        "  every run's p99 <= {:.1} ms (budget {:.1} ms less 20 % headroom): {}",
+        budget.pass_p99_ms, budget.budget_p99_ms, verdict
+    );
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")?;
     }

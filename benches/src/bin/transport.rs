@@ -3,8 +3,10 @@
 //! client (this thread) writes each recorded frame into a loaned slot (as a camera would,
 //! not timed), then times publish → result in hand. Transport overhead = that round trip
 //! minus the engine's own time for the frame (`timings.total_us` in the result).
-//! Reports p50/p99/p99.9/max of all three from HDR histograms, writes JSON, and prints
-//! PASS/FAIL for the overhead's p99 against `--budget-overhead-p99-ms`.
+//! Runs several times (default 5); reports p50/p99/p99.9/max of all three over all runs from
+//! HDR histograms and each run's p99s, writes JSON, and prints PASS only if in every run the
+//! overhead's p99 is within `--budget-overhead-p99-ms` and the round trip's p99 (the latency
+//! a client of the service sees) within `--pass-round-trip-p99-ms`.
 //!
 //! `$CARGO_TARGET_DIR/release/transport` (after `cargo build --release --workspace --bins`).
 
@@ -41,12 +43,19 @@ struct Args {
     /// Warm-up frames (not measured).
     #[arg(long, default_value_t = 30)]
     warmup: u64,
-    /// Measured frames.
+    /// Measured frames per run.
     #[arg(long, default_value_t = 1000)]
     frames: u64,
+    /// Runs of `frames` frames each.
+    #[arg(long, default_value_t = 5)]
+    runs: u64,
     /// Budget for the transport overhead's p99, ms.
     #[arg(long, default_value_t = 1.0)]
     budget_overhead_p99_ms: f64,
+    /// Each run's round-trip p99 must be within this, ms (the frame budget of
+    /// `benches/latency_budget.json` less its headroom).
+    #[arg(long, default_value_t = 26.4)]
+    pass_round_trip_p99_ms: f64,
     /// Check that it runs; do not judge the figures.
     #[arg(long)]
     smoke: bool,
@@ -78,6 +87,14 @@ impl Quantiles {
 }
 
 #[derive(Serialize)]
+struct RunP99 {
+    round_trip_p99_ms: f64,
+    overhead_p99_ms: f64,
+    max_ms: f64,
+    verdict: String,
+}
+
+#[derive(Serialize)]
 struct Report {
     model: String,
     sensor: [u32; 2],
@@ -86,7 +103,10 @@ struct Report {
     round_trip: Quantiles,
     engine: Quantiles,
     overhead: Quantiles,
+    /// Each run's p99s and verdict.
+    runs: Vec<RunP99>,
     budget_overhead_p99_ms: f64,
+    pass_round_trip_p99_ms: f64,
     verdict: String,
     machine: Machine,
     unix_time_s: u64,
@@ -129,32 +149,60 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut round_trip = Histogram::<u64>::new(3)?;
     let mut engine = Histogram::<u64>::new(3)?;
     let mut overhead = Histogram::<u64>::new(3)?;
-    for k in 0..args.warmup + args.frames {
-        let frame = &recorded[k as usize % recorded.len()];
-        let mut slot = client.loan()?;
-        slot.write_rgb(&frame.rgb)?;
-        slot.write_depth_u16(&frame.depth)?;
-        let info = FrameInfo {
-            timestamp_us: 1_000_000 + 33_333 * k,
-            fx_px: 517.3 * w / 640.0,
-            fy_px: 516.5 * h / 480.0,
-            cx_px: 318.6 * w / 640.0,
-            cy_px: 255.3 * h / 480.0,
-            depth_scale: 5000.0,
-        };
-        let t0 = Instant::now();
-        let seq = client.publish(slot, &info)?;
-        let result = client.wait_result(seq, Duration::from_secs(5))?;
-        let rt_us = t0.elapsed().as_micros() as u64;
-        let header = result.header();
-        if header.status != 0 {
-            return Err(format!("frame {k}: status {}: {}", header.status, result.error()).into());
+    let mut runs = Vec::new();
+    let mut k = 0u64;
+    for run in 0..=args.runs.max(1) {
+        // run 0 is the warm-up
+        let (frames, measured) = if run == 0 { (args.warmup, false) } else { (args.frames, true) };
+        let (mut rt_run, mut oh_run) = (Histogram::<u64>::new(3)?, Histogram::<u64>::new(3)?);
+        for _ in 0..frames {
+            let frame = &recorded[k as usize % recorded.len()];
+            let mut slot = client.loan()?;
+            slot.write_rgb(&frame.rgb)?;
+            slot.write_depth_u16(&frame.depth)?;
+            let info = FrameInfo {
+                timestamp_us: 1_000_000 + 33_333 * k,
+                fx_px: 517.3 * w / 640.0,
+                fy_px: 516.5 * h / 480.0,
+                cx_px: 318.6 * w / 640.0,
+                cy_px: 255.3 * h / 480.0,
+                depth_scale: 5000.0,
+            };
+            k += 1;
+            let t0 = Instant::now();
+            let seq = client.publish(slot, &info)?;
+            let result = client.wait_result(seq, Duration::from_secs(5))?;
+            let rt_us = t0.elapsed().as_micros() as u64;
+            let header = result.header();
+            if header.status != 0 {
+                return Err(format!("frame {k}: status {}: {}", header.status, result.error()).into());
+            }
+            if measured {
+                let engine_us = u64::from(header.result.timings.total_us);
+                rt_run.record(rt_us.max(1))?;
+                engine.record(engine_us.max(1))?;
+                oh_run.record(rt_us.saturating_sub(engine_us).max(1))?;
+            }
         }
-        if k >= args.warmup {
-            let engine_us = u64::from(header.result.timings.total_us);
-            round_trip.record(rt_us.max(1))?;
-            engine.record(engine_us.max(1))?;
-            overhead.record(rt_us.saturating_sub(engine_us).max(1))?;
+        if measured {
+            let (rt, oh) = (Quantiles::of(&rt_run), Quantiles::of(&oh_run));
+            let pass = oh.p99_ms <= args.budget_overhead_p99_ms && rt.p99_ms <= args.pass_round_trip_p99_ms;
+            let verdict = if args.smoke {
+                "SMOKE (not judged)"
+            } else if pass {
+                "PASS"
+            } else {
+                "FAIL"
+            };
+            println!("  run {run}: round trip p99 {:.3} ms, overhead p99 {:.3} ms: {verdict}", rt.p99_ms, oh.p99_ms);
+            runs.push(RunP99 {
+                round_trip_p99_ms: rt.p99_ms,
+                overhead_p99_ms: oh.p99_ms,
+                max_ms: rt.max_ms,
+                verdict: verdict.into(),
+            });
+            round_trip.add(&rt_run)?;
+            overhead.add(&oh_run)?;
         }
     }
     stop.store(true, Ordering::Relaxed);
@@ -164,7 +212,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let overhead_q = Quantiles::of(&overhead);
     let verdict = if args.smoke {
         "SMOKE (not judged)"
-    } else if overhead_q.p99_ms <= args.budget_overhead_p99_ms {
+    } else if runs.iter().all(|r| r.verdict == "PASS") {
         "PASS"
     } else {
         "FAIL"
@@ -177,14 +225,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         round_trip: Quantiles::of(&round_trip),
         engine: Quantiles::of(&engine),
         overhead: overhead_q,
+        runs,
         budget_overhead_p99_ms: args.budget_overhead_p99_ms,
+        pass_round_trip_p99_ms: args.pass_round_trip_p99_ms,
         verdict: verdict.into(),
         machine: Machine::probe(),
         unix_time_s: std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs()),
     };
     println!(
-        "transport over iceoryx2, {}x{} frames, {}, {} frames after {} warm-up, on {} ({} cores)",
-        args.width, args.height, report.model, args.frames, args.warmup, report.machine.cpu_model, report.machine.cores
+        "transport over iceoryx2, {}x{} frames, {}, {} runs of {} frames after {} warm-up, on {} ({} cores), all runs:",
+        args.width,
+        args.height,
+        report.model,
+        report.runs.len(),
+        args.frames,
+        args.warmup,
+        report.machine.cpu_model,
+        report.machine.cores
     );
     for (what, q) in [("round trip", &report.round_trip), ("engine", &report.engine), ("overhead", &report.overhead)] {
         println!(
@@ -192,7 +249,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             q.p50_ms, q.p99_ms, q.p999_ms, q.max_ms, q.mean_ms
         );
     }
-    println!("  budget overhead p99 <= {:.2} ms: {verdict}", args.budget_overhead_p99_ms);
+    println!(
+        "  every run: overhead p99 <= {:.2} ms and round trip p99 <= {:.1} ms: {verdict}",
+        args.budget_overhead_p99_ms, args.pass_round_trip_p99_ms
+    );
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")?;
     }

@@ -30,8 +30,8 @@ pub use pool::FixedMemory;
 
 use pool::POOL;
 
-/// Budget the engine reserves unless told otherwise: the shipped model's warm-up carves
-/// 15.3 MiB of it (README, "Fixed memory"), leaving room for a second engine or a rebuild.
+/// Budget the engine reserves unless told otherwise: several times what the shipped model's
+/// warm-up carves (the census in `docs/fixed-memory.md`), leaving room for a second engine.
 pub const DEFAULT_BUDGET_BYTES: usize = 64 << 20;
 
 /// The pool's footprint.
@@ -65,7 +65,11 @@ pub enum MemoryError {
     )]
     NotInstalled,
     /// An arena already exists and is smaller than asked (the first reservation fixes it).
-    #[error("fixed memory already reserved with {reserved_bytes} bytes; {requested_bytes} asked for")]
+    #[error(
+        "fixed memory is already reserved with {reserved_bytes} bytes and {requested_bytes} were asked for: the arena \
+         is one per process and sized by the first engine; ask for the larger budget in the first engine's config \
+         (memory_budget_bytes), or ask for at most {reserved_bytes} bytes to share the existing arena"
+    )]
     AlreadyReserved {
         /// The existing arena.
         reserved_bytes: usize,
@@ -137,6 +141,40 @@ impl FixedScope {
     /// Enters the scope on this thread. Real time: no allocation, bounded.
     pub fn enter() -> Self {
         Self { was_fixed: pool::set_fixed(true), _not_send: std::marker::PhantomData }
+    }
+
+    /// Enters the scope on this thread with the lane of `lease` (an engine worker's).
+    pub(crate) fn enter_leased(lease: LaneId) -> Self {
+        pool::set_lane(lease.0);
+        Self::enter()
+    }
+}
+
+/// A lane of the pool, leased for the life of one engine worker thread: blocks freed on a lane
+/// stay on it, and a released lane goes to the next worker spawned, so building engine after
+/// engine reuses the blocks the last one carved (see `pool.rs`). Dropped after the thread ended.
+#[derive(Debug)]
+pub(crate) struct LaneLease(usize);
+
+/// The lane of a [`LaneLease`], to hand to the thread that uses it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LaneId(usize);
+
+impl LaneLease {
+    /// Takes the lane released longest ago, or a fresh one. No allocation.
+    pub fn acquire() -> Self {
+        Self(POOL.acquire_lane())
+    }
+
+    /// The lane, for [`FixedScope::enter_leased`] on the worker thread.
+    pub fn id(&self) -> LaneId {
+        LaneId(self.0)
+    }
+}
+
+impl Drop for LaneLease {
+    fn drop(&mut self) {
+        POOL.release_lane(self.0);
     }
 }
 

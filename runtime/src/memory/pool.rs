@@ -16,6 +16,13 @@
 //! a lane each the blocks carved during warm-up are all it ever needs. Lanes never take
 //! each other's blocks, so once an engine is warmed up, nothing another thread does can make
 //! its frames run out (blocks keep their lane and class for ever; that is the price).
+//!
+//! Engines come and go (a camera reconfiguration, a rebuild after a poisoned handle), so
+//! lanes are *leased*: an engine's worker holds a [`LaneLease`](super::LaneLease) taken when
+//! it is spawned and given back after its thread has ended — having dropped its graph state
+//! on its own thread, so every block it carved is back on its lane's lists. The next worker
+//! takes the lane released longest ago (first in, first out: a new engine's depth worker gets
+//! the last engine's depth lane) and finds its blocks there instead of carving new ones.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::{Cell, UnsafeCell};
@@ -69,6 +76,51 @@ struct Inner {
     in_use: usize,
     peak_in_use: usize,
     served: u64,
+    lanes: Lanes,
+}
+
+/// Which lanes are handed out: fresh ones in order, then released ones first in, first out.
+struct Lanes {
+    /// Lanes 1..next_fresh have been handed out at least once.
+    next_fresh: usize,
+    /// Released lanes, oldest first: `released[head..head + len]` modulo LANES.
+    released: [usize; LANES],
+    head: usize,
+    len: usize,
+    /// Round-robin counter once every lane is taken (lanes are then shared).
+    shared: usize,
+}
+
+impl Lanes {
+    const fn new() -> Self {
+        Self { next_fresh: 1, released: [0; LANES], head: 0, len: 0, shared: 0 }
+    }
+
+    fn acquire(&mut self) -> usize {
+        if self.len > 0 {
+            let lane = self.released.get(self.head).copied().unwrap_or(1);
+            self.head = (self.head + 1) % LANES;
+            self.len -= 1;
+            return lane;
+        }
+        if self.next_fresh < LANES {
+            self.next_fresh += 1;
+            return self.next_fresh - 1;
+        }
+        self.shared += 1;
+        1 + self.shared % (LANES - 1)
+    }
+
+    fn release(&mut self, lane: usize) {
+        let queued = (0..self.len).any(|i| self.released.get((self.head + i) % LANES) == Some(&lane));
+        if lane == 0 || lane >= LANES || queued || self.len == LANES {
+            return;
+        }
+        if let Some(slot) = self.released.get_mut((self.head + self.len) % LANES) {
+            *slot = lane;
+            self.len += 1;
+        }
+    }
 }
 
 pub(super) struct Pool {
@@ -84,8 +136,6 @@ pub(super) struct Pool {
     /// Set by the first call through an installed `FixedMemory`.
     installed: AtomicBool,
     overflows: AtomicU64,
-    /// Lanes handed out so far (threads wrap around after `LANES - 1`).
-    lanes: AtomicUsize,
 }
 
 /// Lane 0 is for threads outside any fixed scope that free pool blocks; frame-path threads
@@ -103,13 +153,13 @@ pub(super) static POOL: Pool = Pool {
         in_use: 0,
         peak_in_use: 0,
         served: 0,
+        lanes: Lanes::new(),
     }),
     base: AtomicUsize::new(0),
     end: AtomicUsize::new(0),
     requested: AtomicUsize::new(0),
     installed: AtomicBool::new(false),
     overflows: AtomicU64::new(0),
-    lanes: AtomicUsize::new(0),
 };
 
 thread_local! {
@@ -121,13 +171,19 @@ thread_local! {
 }
 
 /// Sets whether this thread allocates from the arena; returns the previous setting. The
-/// first time it is set, the thread gets its lane.
+/// first time it is set on a thread without a leased lane, the thread gets a lane of its own
+/// for its whole life.
 pub(super) fn set_fixed(on: bool) -> bool {
     if on && LANE.try_with(Cell::get).unwrap_or(1) == 0 {
-        let lane = 1 + POOL.lanes.fetch_add(1, Ordering::AcqRel) % (LANES - 1);
+        let lane = POOL.acquire_lane();
         let _ = LANE.try_with(|l| l.set(lane));
     }
     FIXED.try_with(|b| b.replace(on)).unwrap_or(false)
+}
+
+/// Makes `lane` (from a lease) this thread's lane.
+pub(super) fn set_lane(lane: usize) {
+    let _ = LANE.try_with(|l| l.set(lane));
 }
 
 fn lane() -> usize {
@@ -161,6 +217,20 @@ impl Pool {
     fn owns(&self, p: *mut u8) -> bool {
         let a = p as usize;
         a >= self.base.load(Ordering::Acquire) && a < self.end.load(Ordering::Acquire)
+    }
+
+    /// A lane for a new frame-path thread (no allocation, bounded).
+    pub(super) fn acquire_lane(&self) -> usize {
+        let g = self.lock();
+        // SAFETY: the lock is held.
+        unsafe { &mut *g.0.inner.get() }.lanes.acquire()
+    }
+
+    /// Gives a leased lane back once its thread has ended.
+    pub(super) fn release_lane(&self, lane: usize) {
+        let g = self.lock();
+        // SAFETY: the lock is held.
+        unsafe { &mut *g.0.inner.get() }.lanes.release(lane);
     }
 
     pub(super) fn request(&self, budget: usize) {

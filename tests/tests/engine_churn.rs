@@ -1,0 +1,63 @@
+//! Engines can be rebuilt for ever (a camera reconfiguration, the header's advice after
+//! `DFN_STATUS_POISONED`): 1 000 cycles of build → process frames → free in one process, with
+//! the fixed arena's high-water mark the same after the last cycle as after the second, no
+//! overflow, and no system-allocator call on any engine's frame path. Before engines
+//! gave their workers' lanes back, each cycle left its warm-up's blocks carved for ever and
+//! the fifth engine failed its warm-up with "fixed memory exhausted".
+//! Also: a larger budget after the first reservation is refused with what to do instead.
+
+use dfinenet_runtime::memory::{CountingAllocator, FixedMemory, MemoryError};
+use dfinenet_runtime::{DepthOut, Engine, EngineError, Frame};
+use dfinenet_tests::{fixture_config, Reference};
+
+#[global_allocator]
+static ALLOC: FixedMemory<CountingAllocator> = FixedMemory::new(CountingAllocator::system());
+
+const CYCLES: u64 = 1_000;
+const FRAMES_PER_ENGINE: u64 = 3;
+
+fn main() {
+    let reference = Reference::load();
+    let mut depth = vec![0.0f32; (reference.width * reference.height) as usize];
+    let mut after_second = None;
+    let mut ts = 1_000_000u64;
+    for cycle in 0..CYCLES {
+        let mut engine = Engine::new(fixture_config()).unwrap_or_else(|e| panic!("cycle {cycle}: engine: {e}"));
+        CountingAllocator::arm();
+        for k in 0..FRAMES_PER_ENGINE {
+            ts += 33_333;
+            let frame = Frame { timestamp_us: ts, ..reference.frame((k % 2) as usize) };
+            if let Err(e) = engine.process(&frame, &mut DepthOut { model_res: &mut depth, sensor_res: None }) {
+                panic!("cycle {cycle}, frame {k}: {e}");
+            }
+        }
+        let counts = CountingAllocator::disarm();
+        assert_eq!((counts.allocs, counts.frees), (0, 0), "cycle {cycle}: the frame path used the system allocator");
+        let stats = engine.memory_stats();
+        assert_eq!(stats.overflow_allocations, 0, "cycle {cycle}: {stats:?}");
+        if cycle == 1 {
+            after_second = Some(stats);
+        }
+        if cycle == 0 || cycle == 1 || cycle + 1 == CYCLES {
+            println!("after cycle {}: {stats:?}", cycle + 1);
+        }
+        drop(engine);
+    }
+    let (second, last) = (after_second.unwrap(), dfinenet_runtime::memory::stats());
+    assert_eq!(second.high_water_bytes, last.high_water_bytes, "the arena grew with engine churn");
+    let diff = depth.iter().zip(&reference.frames[0].expected_depth_m).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+    assert!(diff < reference.tolerance, "the last engine's depth differs from onnxruntime by {diff}");
+
+    // A larger budget than the arena the first engine reserved: refused, and the message says
+    // what to do.
+    let mut larger = fixture_config();
+    larger.memory_budget_bytes = Some(last.reserved_bytes * 2);
+    match Engine::new(larger) {
+        Err(EngineError::FixedMemory(e @ MemoryError::AlreadyReserved { .. })) => {
+            let msg = e.to_string();
+            assert!(msg.contains("first engine") && msg.contains("memory_budget_bytes"), "{msg}");
+        }
+        other => panic!("a larger budget after the first reservation: {other:?}"),
+    }
+    println!("engine_churn: ok ({CYCLES} engines, high-water {} bytes)", last.high_water_bytes);
+}
