@@ -1030,7 +1030,7 @@ dfn_status dfn_observer_wait_next(struct dfn_observer *observer,
  * `observer` NULL or a live handle.
  *
  * # Errors
- * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (no result held).
+ * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (no result held), `DFN_STATUS_POISONED`.
  *
  * Real time: bounded, no allocation.
  */
