@@ -20,7 +20,9 @@ frames="${1:-1000}"
 runs="${2:-5}"
 # tract without AVX-512 (and AMX): its AVX2+FMA kernels, as on smaller x86 flight computers
 avx2_only="-avx512f,-avx512vnni,-avx512fp16,-amx-int8,-amx-bf16"
-cargo build --release --workspace --bins --locked
+# Only the binaries run below (each is a thin-LTO link of minutes); --workspace keeps the
+# features unified as for every other build, so nothing else is rebuilt.
+cargo build --release --workspace --locked --bin latency --bin transport --bin op_profile --bin dfinenet
 bin="$CARGO_TARGET_DIR/release"
 python="$(bash scripts/setup-train.sh)"
 run=$(mktemp -d)

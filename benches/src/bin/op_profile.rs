@@ -91,13 +91,16 @@ fn warnings(p: &GraphProfile) -> Vec<String> {
                 ms(n.median)
             ));
         }
+        // A convolution lowered to a matrix product has output [1, 1, channels, pixels]; a
+        // direct one keeps NCHW.
         let dims: Vec<usize> = n.output_shape.split(',').filter_map(|d| d.parse().ok()).collect();
-        if n.op.contains("MatMul") || n.op.contains("Conv") {
-            if let [1, 1, h, w_] = dims[..] {
-                if h * w_ >= 120 * 160 {
-                    w.push(format!("{}: 1-channel {} at {h}x{w_} ({:.2} ms)", n.name, n.op, ms(n.median)));
-                }
-            }
+        let (channels, pixels) = match dims[..] {
+            [1, 1, c, p] if n.op.contains("MatMul") => (c, p),
+            [1, c, h, w_] if n.op.contains("Conv") => (c, h * w_),
+            _ => (0, 0),
+        };
+        if channels == 1 && pixels >= 120 * 160 {
+            w.push(format!("{}: 1-channel {} over {pixels} pixels ({:.2} ms)", n.name, n.op, ms(n.median)));
         }
     }
     w
@@ -171,10 +174,10 @@ fn pin_to_core(core: usize) {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
+    let machine = Machine::probe(); // before pinning, which narrows the CPUs it sees
     pin_to_core(args.core);
     let depth = args.depth.unwrap_or_else(|| shipped("depth.onnx"));
     let pose = args.pose.unwrap_or_else(|| shipped("pose.onnx"));
-    let machine = Machine::probe();
     println!(
         "{} ({} cores, {}), kernel {}\n",
         machine.cpu_model,
