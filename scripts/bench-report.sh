@@ -22,7 +22,11 @@ runs="${2:-5}"
 avx2_only="-avx512f,-avx512vnni,-avx512fp16,-amx-int8,-amx-bf16"
 # Only the binaries run below (each is a thin-LTO link of minutes); --workspace keeps the
 # features unified as for every other build, so nothing else is rebuilt.
-cargo build --release --workspace --locked --bin latency --bin transport --bin op_profile --bin dfinenet
+# DFN_BENCH_BUILT=1 runs the binaries already built (say, of a commit whose later changes do
+# not touch the frame path) without building; the report names the commit either way.
+if [ "${DFN_BENCH_BUILT:-0}" != 1 ]; then
+  cargo build --release --workspace --locked --bin latency --bin transport --bin op_profile --bin dfinenet
+fi
 bin="$CARGO_TARGET_DIR/release"
 python="$(bash scripts/setup-train.sh)"
 run=$(mktemp -d)

@@ -8,6 +8,7 @@ this CPU's peak."""
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -28,8 +29,10 @@ peak = cpu_peak_gflops()
 seq, conc = ort["sequential_2_threads"]["frame"], ort["concurrent_2x1_thread"]["frame"]
 best = min((seq, conc), key=lambda f: f["p50_ms"])
 rf = ours["rust_flat"]
+commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip() or "unknown"
 report = {
     "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+    "commit": commit,
     "machine": rf["machine"],
     "peak": peak,
     "graphs": {"depth": depth, "pose": pose, "gflop_per_frame": {"depth": flops["depth"] / 1e9, "pose": flops["pose"] / 1e9}},
@@ -55,7 +58,7 @@ m = rf["machine"]
 lines = [
     "# Benchmark report",
     "",
-    f"Written by `scripts/bench-report.sh` on {report['date_utc']} UTC. Machine: {m['cpu_model']}, {m['cores']} cores, "
+    f"Written by `scripts/bench-report.sh` on {report['date_utc']} UTC from release binaries of commit `{commit}`. Machine: {m['cpu_model']}, {m['cores']} cores, "
     f"{' '.join(m['simd_flags'])}, kernel {m['kernel']}. Graphs: `{Path(depth).parent.name}/` "
     f"({report['graphs']['gflop_per_frame']['depth']:.2f} GFLOP depth + {report['graphs']['gflop_per_frame']['pose']:.2f} GFLOP pose per frame). "
     f"Frames: 640×480 simulated room (seed 77, paper sensor), {rf['warmup_frames']} warm-up, then {len(rf['runs'])} runs of {rf['frames']} measured frames per line "

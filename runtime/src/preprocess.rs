@@ -127,21 +127,23 @@ fn rgb_box<const K: usize>(src: &RgbImage<'_>, dst_w: usize, dst_h: usize, out: 
             for sy in y * K..y * K + K {
                 let row = src.row(sy).get(3 * K * x0..3 * K * (x0 + n)).unwrap_or(&[]);
                 for (a, px) in acc.iter_mut().zip(row.chunks_exact(3 * K)) {
-                    for i in 0..K {
-                        for c in 0..3 {
+                    for p in px.chunks_exact(3) {
+                        for (sum, &v) in a.iter_mut().zip(p) {
                             // K² · 255 ≤ 4080 fits u16
-                            a[c] += u16::from(px.get(3 * i + c).copied().unwrap_or(0));
+                            *sum += u16::from(v);
                         }
                     }
                 }
             }
             let i = y * dst_w + x0;
-            for (c, plane) in [&mut *r_plane, &mut *g_plane, &mut *b_plane].into_iter().enumerate() {
-                let dst = plane.get_mut(i..i + n).unwrap_or(&mut []);
-                for (d, a) in dst.iter_mut().zip(&acc) {
-                    // sum/k² is exact in f32 (sum < 2²⁴), so k = 1 gives exactly normalise(pixel)
-                    *d = normalise(f32::from(a[c]) / area);
-                }
+            let r = r_plane.get_mut(i..i + n).unwrap_or(&mut []);
+            let g = g_plane.get_mut(i..i + n).unwrap_or(&mut []);
+            let b = b_plane.get_mut(i..i + n).unwrap_or(&mut []);
+            for (((dr, dg), db), [sr, sg, sb]) in r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()).zip(&acc) {
+                // sum/k² is exact in f32 (sum < 2²⁴), so k = 1 gives exactly normalise(pixel)
+                *dr = normalise(f32::from(*sr) / area);
+                *dg = normalise(f32::from(*sg) / area);
+                *db = normalise(f32::from(*sb) / area);
             }
         }
     }
@@ -192,8 +194,8 @@ pub fn sparse_depth_to_input(
 ) -> u32 {
     let (src_w, src_h) = (src.width as usize, src.height as usize);
     match integer_ratio(src_w, src_h, dst_w, dst_h) {
-        Some(2) => return sparse_box_min::<2>(src, dst_w, dst_h, input_scale, out),
-        Some(4) => return sparse_box_min::<4>(src, dst_w, dst_h, input_scale, out),
+        Some(2) => sparse_box_min::<2>(src, dst_w, dst_h, input_scale, out),
+        Some(4) => sparse_box_min::<4>(src, dst_w, dst_h, input_scale, out),
         _ => sparse_footprint_min(src, dst_w, dst_h, input_scale, out),
     }
 }

@@ -56,7 +56,7 @@ impl GraphProfile {
                 None => ops.push((n.op.clone(), 1, n.median)),
             }
         }
-        ops.sort_by(|a, b| b.2.cmp(&a.2));
+        ops.sort_by_key(|op| std::cmp::Reverse(op.2));
         ops
     }
 }
@@ -89,7 +89,7 @@ pub fn profile_graph(
         } else {
             (0..n).map(|i| ((i * 7919) % 511) as f32 / 255.0 - 1.0).collect()
         };
-        let tensor = Tensor::from_shape(&spec.dims(), &values).map_err(fail)?;
+        let tensor = Tensor::from_shape(spec.dims(), &values).map_err(fail)?;
         if let Some(cell) = inputs.get_mut(slot) {
             *cell = Some(tensor.into_tvalue());
         }
