@@ -52,9 +52,8 @@ fn read_output(path: &Path, n: usize) -> Vec<(Vec<f32>, dfn_frame_result)> {
 }
 
 /// Largest difference allowed between the C program's numbers and the Rust API's. Both run
-/// the same engine code, but in two separately linked binaries: on the AVX2 machine of session
-/// 1 they agreed bit for bit; on an AVX-512 machine (2026-12-15) 563 of 3072 depth pixels
-/// differed by 1–2 ulp (≤ 9.6e-7 m), the same inputs in one binary staying bit-identical
+/// the same engine code, but in two separately linked binaries: on an AVX2 machine they
+/// agreed bit for bit; on an AVX-512 machine 563 of 3072 depth pixels differed by 1–2 ulp (≤ 9.6e-7 m), the same inputs in one binary staying bit-identical
 /// (`engine_reference.rs`). tract's kernels, not the ABI, are the source; the ABI's own
 /// conversions (pose, matrices, counts, flags) are checked exactly against the C values.
 const CROSS_BINARY_TOLERANCE: f32 = 1e-5;
