@@ -217,9 +217,9 @@ impl Frame<'_> {
 pub const MAX_SENSOR_SIDE_PX: u32 = 16_384;
 
 /// Elements a plane of `height` rows `stride` apart, the last `row_len` long, spans:
-/// `stride·(height − 1) + row_len`, or `None` when that overflows `usize`. The one size
-/// computation on input geometry, for the engine, the C ABI and the service.
-pub fn plane_len(stride: usize, height: u32, row_len: usize) -> Option<usize> {
+/// `stride·(height − 1) + row_len`, or `None` when that overflows `usize`. The C ABI and the
+/// service hand their callers' strides to the engine, so this one check covers all three.
+fn plane_len(stride: usize, height: u32, row_len: usize) -> Option<usize> {
     let rows_before_last = (height as usize).checked_sub(1)?;
     stride.checked_mul(rows_before_last)?.checked_add(row_len)
 }
