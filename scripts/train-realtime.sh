@@ -1,19 +1,19 @@
 #!/usr/bin/env bash
-# How models/dfinenet-rt was trained, as one reproducible recipe (CPU, 2 cores: ~70 min of
-# training). Heavy: not part of CI. Needs the dfinenet binary (cargo build --workspace).
+# How models/dfinenet-rt was trained, as one reproducible recipe (CPU, 2 cores). Heavy: not
+# part of CI. Needs the dfinenet binary (cargo build --release -p dfinenet-cli) and the bare git
+# mirrors of the real sources in train/real_data_sources.json (DFN_MIRROR, default /work/.mirror).
 #
-#   bash scripts/train-realtime.sh [WORK_DIR]      (default /var/tmp/dfinenet-train)
+#   bash scripts/train-realtime.sh [WORK_DIR] [STEPS]   (default /var/tmp/dfinenet-train, 3000)
 #
-# Stage 1 (3000 steps): 12 indoor sequences rendered at the model's 320×240 (TUM fr1 optics
-#   halved), sparse input corrupted at that resolution.
-# Stage 2 (2500 steps, from stage 1's weights): the same 12 places rendered at 640×480 (fr1),
-#   sparse input corrupted at 640×480 and reduced to 320×240 by the runtime's own rule, so the
-#   net sees deployment's input density and the bias of the nearest-surface reduction.
-# Then export with a PyTorch reference for the parity tests.
+# Data: 12 simulated indoor sequences at 640×480 (TUM fr1 optics), sparse input corrupted at
+# 640×480 by the on-the-fly sensor mix and reduced to the model's 320×240 by the runtime's own
+# block-mean rule; and the real sequences of split "train" (Kinect depth as supervision and as
+# the source of the corrupted input), drawn for --real-share of the pairs. The real sequences of
+# split "validation" are never read here. Resumable: run it again to continue.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
-bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/debug/dfinenet}"
+bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/release/dfinenet}"
 work="${1:-/var/tmp/dfinenet-train}"
 python="$(bash scripts/setup-train.sh)"
 export OMP_NUM_THREADS=2
@@ -30,12 +30,14 @@ simulate() { # out_root frames intrinsics
       --motion "$motion" --sensor paper,stereo,tof --intrinsics "$3" --moving "$moving" >/dev/null
   done; done; done
 }
-simulate "$work/data320" 200 320,240,258.65,258.25,159.05,127.4
 simulate "$work/data640" 150 fr1
 
-"$python" -m dfinenet_train.train --data "$work"/data320/* --out "$work/stage1" --steps 3000 --batch 8 --threads 2 --resume
-"$python" -m dfinenet_train.train --data "$work"/data640/* --out "$work/stage2" --init "$work/stage1/last.pt" \
-  --steps 2500 --batch 8 --threads 2 --resume
-"$python" -m dfinenet_train.export --checkpoint "$work/stage2/last.pt" --out models/dfinenet-rt \
-  --reference-sequence "$work/data320/room_handheld_100" \
-  --training-data "dfinenet sim: 12 indoor sequences (rooms seeds 100-105, corridors 106-111), stage 1 3000 steps at 320x240, stage 2 2500 steps at 640x480 through the runtime's reduction; sensor mix around the paper protocol"
+real="$work/real"
+"$python" -m dfinenet_train.real_data --mirror "${DFN_MIRROR:-/work/.mirror}" --out "$real" >/dev/null
+train_real=$("$python" -c 'from dfinenet_train.real_data import sources; print(" ".join(s["name"] for s in sources("train") if "layout" in s))')
+
+"$python" -m dfinenet_train.train --data "$work"/data640/* --real $(for n in $train_real; do echo "$real/$n"; done) \
+  --real-share 0.4 --out "$work/run" --steps "${2:-3000}" --batch 8 --lr 2e-4 --threads 2 --resume
+"$python" -m dfinenet_train.export --checkpoint "$work/run/last.pt" --out models/dfinenet-rt \
+  --reference-sequence "$work/data640/room_handheld_100" \
+  --training-data "dfinenet sim: 12 indoor sequences at 640x480 (rooms seeds 100-105, corridors 106-111) + real: $train_real (40 % of pairs); sensor mix (paper, clean, random density/noise, lidar, tof, stereo, vio, outliers), RGB augmentation"

@@ -8,7 +8,10 @@ use tract_onnx::pb::{self, tensor_shape_proto::dimension, type_proto};
 use crate::error::{GraphKind, ModelError};
 
 /// Contract version the runtime implements (`dfinenet.contract_version`).
-pub const CONTRACT_VERSION: &str = "1";
+pub const CONTRACT_VERSION: &str = "2";
+/// The only sparse-depth reduction the runtime implements (`dfinenet.sparse_reduction`): the
+/// mean of the valid samples under each model pixel ([`crate::preprocess::sparse_depth_to_input`]).
+pub const SPARSE_REDUCTION: &str = "block-mean";
 /// The only input normalisation the runtime implements (`dfinenet.normalisation`).
 pub const NORMALISATION: &str = "(pixel/255-0.5)/0.5";
 /// Prefix of the pose convention the runtime implements (`dfinenet.pose_convention`).
@@ -50,6 +53,8 @@ pub mod keys {
     pub const INPUT_SCALE: &str = "dfinenet.input_scale";
     /// Input normalisation formula.
     pub const NORMALISATION: &str = "dfinenet.normalisation";
+    /// How sparse depth is reduced to the model resolution.
+    pub const SPARSE_REDUCTION: &str = "dfinenet.sparse_reduction";
     /// Pose convention.
     pub const POSE_CONVENTION: &str = "dfinenet.pose_convention";
     /// What the model was trained on.
@@ -58,8 +63,9 @@ pub mod keys {
     pub const GIT_REVISION: &str = "dfinenet.git_revision";
 
     /// Entries both graphs must carry with equal values.
-    pub const SHARED: [&str; 10] = [
+    pub const SHARED: [&str; 11] = [
         CONTRACT_VERSION,
+        SPARSE_REDUCTION,
         DEPTH_HEIGHT,
         DEPTH_WIDTH,
         POSE_HEIGHT,
@@ -144,6 +150,13 @@ impl ModelMetadata {
             return Err(fail(format!(
                 "metadata '{}' is '{normalisation}', this runtime implements '{NORMALISATION}'",
                 keys::NORMALISATION
+            )));
+        }
+        let reduction = get(keys::SPARSE_REDUCTION)?;
+        if reduction != SPARSE_REDUCTION {
+            return Err(fail(format!(
+                "metadata '{}' is '{reduction}', this runtime implements '{SPARSE_REDUCTION}'",
+                keys::SPARSE_REDUCTION
             )));
         }
         let pose_convention = get(keys::POSE_CONVENTION)?;

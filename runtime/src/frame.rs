@@ -143,18 +143,6 @@ impl<'a> SparseDepth<'a> {
         check_plane("depth", self.width, self.height, self.stride_px, self.width as usize, len)
     }
 
-    /// Depth in metres at (x, y), `None` where missing or invalid.
-    #[inline]
-    pub(crate) fn metres_at(&self, x: usize, y: usize) -> Option<f32> {
-        let i = y * self.stride_px + x;
-        let d = match self.pixels {
-            DepthPixels::U16 { data, scale } => f32::from(*data.get(i)?) / scale,
-            DepthPixels::F32Metres { data } => *data.get(i)?,
-        };
-        // NaN fails this comparison too.
-        (d > 0.0 && d.is_finite()).then_some(d)
-    }
-
     /// Counts (valid, rejected) samples: rejected are NaN, ±inf and negative values.
     pub(crate) fn census(&self) -> (u32, u32) {
         let (mut valid, mut rejected) = (0u32, 0u32);

@@ -178,13 +178,15 @@ fn rgb_box_any(src: &RgbImage<'_>, k: usize, dst_w: usize, dst_h: usize, out: &m
     }
 }
 
-/// Downsamples sparse depth to `dst_w`×`dst_h` without ever blending a missing sample
-/// into a valid one: each output pixel takes the nearest surface (minimum valid depth)
-/// among the samples under it, or 0 when none is valid. Writes `depth_m × input_scale`.
+/// Downsamples sparse depth to `dst_w`×`dst_h`: each output pixel takes the mean of the
+/// valid samples under it (contract version 2, `dfinenet.sparse_reduction = block-mean`,
+/// docs/design.md §4), or 0 when none is valid. Writes `depth_m × input_scale`.
 ///
-/// The minimum, not the mean, because averaging across a depth edge invents a surface
-/// that is not there ("flying pixels"), and for obstacle avoidance the near side is the
-/// one that matters. Returns the number of valid output pixels.
+/// The mean, not the nearest surface: the minimum of several noisy samples is biased low and
+/// taught the version-1 net to distrust accurate ones. A missing sample is never blended in
+/// (it is not a zero depth). Training reduces with the same rule (`dfinenet_train.data.
+/// resize_depth`); the shipped reference fixture holds both sides of it. Returns the number
+/// of valid output pixels.
 pub fn sparse_depth_to_input(
     src: &SparseDepth<'_>,
     dst_w: usize,
@@ -194,14 +196,31 @@ pub fn sparse_depth_to_input(
 ) -> u32 {
     let (src_w, src_h) = (src.width as usize, src.height as usize);
     match integer_ratio(src_w, src_h, dst_w, dst_h) {
-        Some(2) => sparse_box_min::<2>(src, dst_w, dst_h, input_scale, out),
-        Some(4) => sparse_box_min::<4>(src, dst_w, dst_h, input_scale, out),
-        _ => sparse_footprint_min(src, dst_w, dst_h, input_scale, out),
+        Some(2) => sparse_box_mean::<2>(src, dst_w, dst_h, input_scale, out),
+        Some(4) => sparse_box_mean::<4>(src, dst_w, dst_h, input_scale, out),
+        _ => sparse_footprint_mean(src, dst_w, dst_h, input_scale, out),
     }
 }
 
-/// [`sparse_depth_to_input`] for any ratio: the minimum over each output pixel's footprint.
-fn sparse_footprint_min(src: &SparseDepth<'_>, dst_w: usize, dst_h: usize, input_scale: f32, out: &mut [f32]) -> u32 {
+/// A block's mean from its sum and count, both paths' one formula: the sum is of raw u16
+/// values (exact in f64) or of metres, in source row-major order.
+#[inline]
+fn block_mean(total: f64, count: u32, per_metre: f64, input_scale: f32) -> f32 {
+    if count == 0 {
+        0.0
+    } else {
+        (total / f64::from(count) / per_metre * f64::from(input_scale)) as f32
+    }
+}
+
+/// A valid f32 sample in metres, or `None` (NaN, ±inf, 0 and negative are missing).
+#[inline]
+fn valid_metres(d: f32) -> Option<f32> {
+    (d > 0.0 && d < f32::INFINITY).then_some(d)
+}
+
+/// [`sparse_depth_to_input`] for any ratio: the mean over each output pixel's footprint.
+fn sparse_footprint_mean(src: &SparseDepth<'_>, dst_w: usize, dst_h: usize, input_scale: f32, out: &mut [f32]) -> u32 {
     let (src_w, src_h) = (src.width as usize, src.height as usize);
     let mut valid = 0;
     let mut cells = out.iter_mut();
@@ -209,33 +228,39 @@ fn sparse_footprint_min(src: &SparseDepth<'_>, dst_w: usize, dst_h: usize, input
         let (y0, y1) = footprint(y, src_h, dst_h);
         for x in 0..dst_w {
             let (x0, x1) = footprint(x, src_w, dst_w);
-            let mut nearest = f32::INFINITY;
+            let (mut total, mut count, mut per_metre) = (0.0f64, 0u32, 1.0f64);
             for sy in y0..y1 {
-                for sx in x0..x1 {
-                    if let Some(d) = src.metres_at(sx, sy) {
-                        nearest = nearest.min(d);
+                let row = sy * src.stride_px;
+                for i in row + x0..row + x1 {
+                    match src.pixels {
+                        DepthPixels::U16 { data, scale } => {
+                            per_metre = f64::from(scale);
+                            if let Some(&raw) = data.get(i).filter(|&&r| r > 0) {
+                                total += f64::from(raw);
+                                count += 1;
+                            }
+                        }
+                        DepthPixels::F32Metres { data } => {
+                            if let Some(d) = data.get(i).copied().and_then(valid_metres) {
+                                total += f64::from(d);
+                                count += 1;
+                            }
+                        }
                     }
                 }
             }
-            let value = if nearest.is_finite() {
-                valid += 1;
-                nearest * input_scale
-            } else {
-                0.0
-            };
+            valid += u32::from(count > 0);
             if let Some(cell) = cells.next() {
-                *cell = value;
+                *cell = block_mean(total, count, per_metre, input_scale);
             }
         }
     }
     valid
 }
 
-/// [`sparse_depth_to_input`] for an exact `K`× reduction: the same nearest-surface rule on
-/// K×K blocks, as branch-free minima over whole source rows. For u16 depth the minimum is
-/// taken on the raw values (`raw / scale` is monotonic, so the result is the same), with
-/// missing (0) mapped above every valid value by `raw − 1` wrapping.
-fn sparse_box_min<const K: usize>(
+/// [`sparse_depth_to_input`] for an exact `K`× reduction: the same block mean on K×K blocks,
+/// accumulated over whole source rows, `BLOCK` output columns at a time.
+fn sparse_box_mean<const K: usize>(
     src: &SparseDepth<'_>,
     dst_w: usize,
     dst_h: usize,
@@ -249,40 +274,39 @@ fn sparse_box_min<const K: usize>(
             let cells = out.get_mut(y * dst_w + x0..y * dst_w + x0 + n).unwrap_or(&mut []);
             let source_rows = y * K..y * K + K;
             let columns = K * x0..K * (x0 + n);
-            match src.pixels {
+            let mut total = [0.0f64; BLOCK];
+            let mut count = [0u32; BLOCK];
+            let per_metre = match src.pixels {
                 DepthPixels::U16 { data, scale } => {
-                    let mut nearest = [u16::MAX; BLOCK];
                     for sy in source_rows {
                         let row = data.get(sy * src.stride_px..).and_then(|r| r.get(columns.clone())).unwrap_or(&[]);
-                        for (m, block) in nearest.iter_mut().zip(row.chunks_exact(K)) {
+                        for ((t, c), block) in total.iter_mut().zip(count.iter_mut()).zip(row.chunks_exact(K)) {
                             for &raw in block {
-                                *m = (*m).min(raw.wrapping_sub(1));
+                                *t += f64::from(raw); // a missing sample adds 0
+                                *c += u32::from(raw > 0);
                             }
                         }
                     }
-                    for (cell, &m) in cells.iter_mut().zip(&nearest) {
-                        *cell = if m == u16::MAX { 0.0 } else { f32::from(m + 1) / scale * input_scale };
-                        valid += u32::from(m != u16::MAX);
-                    }
+                    f64::from(scale)
                 }
                 DepthPixels::F32Metres { data } => {
-                    let mut nearest = [f32::INFINITY; BLOCK];
                     for sy in source_rows {
                         let row = data.get(sy * src.stride_px..).and_then(|r| r.get(columns.clone())).unwrap_or(&[]);
-                        for (m, block) in nearest.iter_mut().zip(row.chunks_exact(K)) {
+                        for ((t, c), block) in total.iter_mut().zip(count.iter_mut()).zip(row.chunks_exact(K)) {
                             for &d in block {
-                                // NaN, ±inf, 0 and negative samples are missing
-                                let d = if d > 0.0 && d < f32::INFINITY { d } else { f32::INFINITY };
-                                *m = m.min(d);
+                                if let Some(d) = valid_metres(d) {
+                                    *t += f64::from(d);
+                                    *c += 1;
+                                }
                             }
                         }
                     }
-                    for (cell, &m) in cells.iter_mut().zip(&nearest) {
-                        let found = m < f32::INFINITY;
-                        *cell = if found { m * input_scale } else { 0.0 };
-                        valid += u32::from(found);
-                    }
+                    1.0
                 }
+            };
+            for ((cell, &t), &c) in cells.iter_mut().zip(&total).zip(&count) {
+                *cell = block_mean(t, c, per_metre, input_scale);
+                valid += u32::from(c > 0);
             }
         }
     }
@@ -474,7 +498,7 @@ mod tests {
             ] {
                 let (mut fast, mut general) = (vec![7.0f32; dw * dh], vec![7.0f32; dw * dh]);
                 let n_fast = sparse_depth_to_input(&depth, dw, dh, 1.0 / 15.0, &mut fast);
-                let n_general = sparse_footprint_min(&depth, dw, dh, 1.0 / 15.0, &mut general);
+                let n_general = sparse_footprint_mean(&depth, dw, dh, 1.0 / 15.0, &mut general);
                 assert_eq!(n_fast, n_general, "k={k}");
                 assert!(n_fast > 0 && (n_fast as usize) < dw * dh, "k={k}: pattern must mix valid and missing");
                 assert_eq!(

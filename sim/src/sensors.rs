@@ -6,7 +6,9 @@
 //! - `lidar16/32/64`: beams at fixed elevations (VLP-16, HDL-32E, HDL-64E-like), sampled at
 //!   the sensor's azimuth step, with range noise;
 //! - `stereo`: disparity noise (depth error ∝ depth²), holes at low texture and beyond range;
-//! - `tof`: dense, noise growing with depth, limited range, flying pixels removed at edges.
+//! - `tof`: dense, noise growing with depth, limited range, flying pixels removed at edges;
+//! - `vio`: a few hundred points where the image has texture (corners a visual-inertial
+//!   odometry front end tracks and triangulates), with 5 % depth noise.
 
 use rand::seq::index::sample;
 use rand::Rng;
@@ -41,6 +43,13 @@ pub enum SensorModel {
         /// Maximum range, m.
         max_range_m: f64,
     },
+    /// Triangulated feature points of a visual-inertial odometry front end.
+    Vio {
+        /// Points per frame.
+        points: u32,
+        /// σ / depth.
+        noise_factor: f64,
+    },
 }
 
 impl SensorModel {
@@ -51,9 +60,9 @@ impl SensorModel {
     pub const CLEAN: SensorModel = SensorModel::Paper { keep: 0.07, noise_factor: 0.0 };
 
     /// Every name [`SensorModel::parse`] accepts.
-    pub const NAMES: [&'static str; 7] = ["paper", "clean", "lidar16", "lidar32", "lidar64", "stereo", "tof"];
+    pub const NAMES: [&'static str; 8] = ["paper", "clean", "lidar16", "lidar32", "lidar64", "stereo", "tof", "vio"];
 
-    /// Parses `paper`, `clean`, `lidar16`, `lidar32`, `lidar64`, `stereo`, `tof`.
+    /// Parses `paper`, `clean`, `lidar16`, `lidar32`, `lidar64`, `stereo`, `tof`, `vio`.
     pub fn parse(name: &str) -> Option<Self> {
         Some(match name {
             "paper" => Self::PAPER,
@@ -63,6 +72,7 @@ impl SensorModel {
             "lidar64" => SensorModel::Lidar { beams: 64 },
             "stereo" => SensorModel::Stereo { baseline_m: 0.12, disparity_sigma_px: 0.25 },
             "tof" => SensorModel::Tof { max_range_m: 5.0 },
+            "vio" => SensorModel::Vio { points: 400, noise_factor: 0.05 },
             _ => return None,
         })
     }
@@ -75,6 +85,7 @@ impl SensorModel {
             SensorModel::Lidar { beams } => format!("lidar{beams}"),
             SensorModel::Stereo { .. } => "stereo".into(),
             SensorModel::Tof { .. } => "tof".into(),
+            SensorModel::Vio { .. } => "vio".into(),
         }
     }
 
@@ -88,6 +99,7 @@ impl SensorModel {
                 stereo(depth_m, rgb, camera, baseline_m, disparity_sigma_px, rng)
             }
             SensorModel::Tof { max_range_m } => tof(depth_m, camera, max_range_m, rng),
+            SensorModel::Vio { points, noise_factor } => vio(depth_m, rgb, camera, points, noise_factor, rng),
         }
     }
 }
@@ -222,6 +234,40 @@ fn tof(depth: &[f32], camera: &Camera, max_range: f64, rng: &mut impl Rng) -> Ve
             }
             let sigma = 0.005 + 0.004 * z * z;
             out[i] = (z + sigma * unit.sample(rng)).max(0.0) as f32;
+        }
+    }
+    out
+}
+
+/// `points` textured pixels drawn with probability ∝ texture² (weighted sampling without
+/// replacement, Efraimidis–Spirakis keys), each with Gaussian noise σ = `f`·D.
+fn vio(depth: &[f32], rgb: &[u8], camera: &Camera, points: u32, f: f64, rng: &mut impl Rng) -> Vec<f32> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let texture = texture_strength(rgb, w, h);
+    let mut keys: Vec<(f64, usize)> = depth
+        .iter()
+        .zip(&texture)
+        .enumerate()
+        .filter(|(_, (&z, &t))| z > 0.0 && t > 0.0)
+        .map(|(i, (_, &t))| {
+            let u: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
+            (u.ln() / (f64::from(t) * f64::from(t)), i) // larger key = chosen
+        })
+        .collect();
+    let n = (points as usize).min(keys.len());
+    let mut out = vec![0.0f32; w * h];
+    if n == 0 {
+        return out;
+    }
+    keys.select_nth_unstable_by(n - 1, |a, b| b.0.total_cmp(&a.0));
+    let mut chosen: Vec<usize> = keys[..n].iter().map(|&(_, i)| i).collect();
+    chosen.sort_unstable(); // noise drawn in pixel order: same seed, same samples
+    let unit = Normal::new(0.0, 1.0).unwrap_or_else(|_| unreachable!());
+    for i in chosen {
+        let d = f64::from(depth[i]);
+        let noisy = d * (1.0 + f * unit.sample(rng));
+        if noisy > 0.0 {
+            out[i] = noisy as f32;
         }
     }
     out

@@ -140,6 +140,22 @@ fn tof_is_dense_within_range_and_filters_edges() {
 }
 
 #[test]
+fn vio_gives_a_few_hundred_textured_points_with_their_noise() {
+    let (depth, rgb) = frame();
+    let model = SensorModel::parse("vio").unwrap();
+    let out = model.measure(&depth, &rgb, &Camera::TUM_FR1, &mut rng(6));
+    let rel: Vec<f64> =
+        depth.iter().zip(&out).filter(|(_, m)| **m > 0.0).map(|(d, m)| f64::from(*m / *d) - 1.0).collect();
+    assert_eq!(rel.len(), 400);
+    let sigma = (rel.iter().map(|x| x * x).sum::<f64>() / rel.len() as f64).sqrt();
+    assert!((sigma / 0.05 - 1.0).abs() < 0.2, "σ/D = {sigma:.4}");
+    // points go where the image has texture: none on a flat image
+    let flat = vec![128u8; rgb.len()];
+    assert!(model.measure(&depth, &flat, &Camera::TUM_FR1, &mut rng(6)).iter().all(|d| *d == 0.0));
+    assert_eq!(model.measure(&depth, &rgb, &Camera::TUM_FR1, &mut rng(6)), out, "same seed, same points");
+}
+
+#[test]
 fn every_scene_motion_and_sensor_renders() {
     for scene in SceneKind::ALL {
         for motion in MotionKind::ALL {

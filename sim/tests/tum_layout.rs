@@ -130,6 +130,45 @@ fn real_tum_layout_goes_through_the_same_reader() {
     assert_eq!(TumSequence::open(&plain, Some(Camera::TUM_FR3)).unwrap().calibration.camera, Camera::TUM_FR3);
 }
 
+/// A two-frame 16×16 sequence whose RGB files are JPEGs: `tests/data/quadrants_16x16.jpg`
+/// (four solid quadrants, made once with Pillow at quality 95 without chroma subsampling) and
+/// `grey_16x16.jpg` (its red channel as an 8-bit grey JPEG), named `.png` on purpose for the
+/// second frame: the content decides the format, not the name.
+#[test]
+fn jpeg_and_grey_rgb_frames_are_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    std::fs::create_dir_all(root.join("rgb")).unwrap();
+    std::fs::create_dir_all(root.join("depth")).unwrap();
+    std::fs::copy(data.join("quadrants_16x16.jpg"), root.join("rgb/0.jpg")).unwrap();
+    std::fs::copy(data.join("grey_16x16.jpg"), root.join("rgb/1.png")).unwrap();
+    for k in 0..2 {
+        write_gray16(&root.join(format!("depth/{k}.png")), 16, 16, &[5000; 256]).unwrap();
+    }
+    std::fs::write(root.join("rgb.txt"), "0.0 rgb/0.jpg\n0.033 rgb/1.png\n").unwrap();
+    std::fs::write(root.join("depth.txt"), "0.0 depth/0.png\n0.033 depth/1.png\n").unwrap();
+    let calibration = "width 16\nheight 16\nfx 20\nfy 20\ncx 7.5\ncy 7.5\n";
+    std::fs::write(root.join("calibration.txt"), calibration).unwrap();
+    let seq = TumSequence::open(root, None).unwrap();
+    let colour = seq.rgb(0).unwrap();
+    let px =
+        |img: &[u8], x: usize, y: usize| [img[(y * 16 + x) * 3], img[(y * 16 + x) * 3 + 1], img[(y * 16 + x) * 3 + 2]];
+    let near = |a: [u8; 3], b: [u8; 3]| a.iter().zip(b).all(|(&p, q)| p.abs_diff(q) <= 4);
+    for (x, y, want) in
+        [(0, 0, [200, 30, 30]), (15, 0, [30, 200, 30]), (0, 15, [30, 30, 200]), (15, 15, [128, 128, 128])]
+    {
+        assert!(near(px(&colour, x, y), want), "({x},{y}): {:?} vs {want:?}", px(&colour, x, y));
+    }
+    let grey = seq.rgb(1).unwrap();
+    assert_eq!(grey.len(), 16 * 16 * 3, "grey is repeated into RGB");
+    assert!(near(px(&grey, 0, 0), [200; 3]) && near(px(&grey, 15, 15), [128; 3]), "{:?}", px(&grey, 0, 0));
+    // a truncated JPEG names its file
+    std::fs::write(root.join("rgb/0.jpg"), &std::fs::read(data.join("quadrants_16x16.jpg")).unwrap()[..40]).unwrap();
+    let err = seq.rgb(0).unwrap_err().to_string();
+    assert!(err.contains("0.jpg"), "{err}");
+}
+
 #[test]
 fn the_shared_kitti_frame_reads_as_16_bit_depth() {
     // Real data (CC BY-NC-SA, read from shared/, never copied into the repo).

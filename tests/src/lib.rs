@@ -51,6 +51,29 @@ struct Manifest {
     frames: Vec<ManifestFrame>,
     expected_pose_frame1: Vec<f32>,
     tolerance: f32,
+    #[serde(default)]
+    reduction: Option<ManifestReduction>,
+}
+
+#[derive(Deserialize)]
+struct ManifestReduction {
+    width: u32,
+    height: u32,
+    depth_u16: String,
+    expected_m: String,
+}
+
+/// Training's sparse-depth reduction of one sensor-resolution map (`dfinenet_train.data.
+/// resize_depth`), for the runtime's to be compared with.
+pub struct ReferenceReduction {
+    /// Sensor width, pixels.
+    pub width: u32,
+    /// Sensor height, pixels.
+    pub height: u32,
+    /// u16 depth, packed, `depth_scale` units per metre.
+    pub depth: Vec<u16>,
+    /// Training's reduction to the reference's width × height, metres.
+    pub expected_m: Vec<f32>,
 }
 
 /// One reference frame with onnxruntime's output for it.
@@ -79,6 +102,8 @@ pub struct Reference {
     pub expected_pose_frame1: [f32; 6],
     /// Allowed absolute difference.
     pub tolerance: f32,
+    /// Training's reduction of a sensor-resolution map (shipped models' references).
+    pub reduction: Option<ReferenceReduction>,
 }
 
 impl Reference {
@@ -95,17 +120,18 @@ impl Reference {
             std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
         };
         let m: Manifest = serde_json::from_slice(&read("manifest.json")).unwrap_or_else(|e| panic!("manifest: {e}"));
+        let u16s = |bytes: Vec<u8>| bytes.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect::<Vec<_>>();
+        let f32s = |bytes: Vec<u8>| {
+            bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect::<Vec<_>>()
+        };
         let frames = m
             .frames
             .iter()
             .zip(&m.timestamps_us)
             .map(|(f, &timestamp_us)| ReferenceFrame {
                 rgb: read(&f.rgb),
-                depth: read(&f.depth_u16).chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect(),
-                expected_depth_m: read(&f.expected_depth_m)
-                    .chunks_exact(4)
-                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                    .collect(),
+                depth: u16s(read(&f.depth_u16)),
+                expected_depth_m: f32s(read(&f.expected_depth_m)),
                 timestamp_us,
             })
             .collect();
@@ -118,6 +144,12 @@ impl Reference {
             frames,
             expected_pose_frame1: pose,
             tolerance: m.tolerance,
+            reduction: m.reduction.map(|r| ReferenceReduction {
+                width: r.width,
+                height: r.height,
+                depth: u16s(read(&r.depth_u16)),
+                expected_m: f32s(read(&r.expected_m)),
+            }),
         }
     }
 

@@ -99,6 +99,12 @@ fn unknown_contract_version() {
 }
 
 #[test]
+fn sparse_reduction_the_runtime_does_not_implement() {
+    // version 1's nearest-surface minimum: a model trained on it would get biased input
+    contract_violation("bad_depth_sparse_reduction.onnx", GraphKind::Depth, "'block-min'");
+}
+
+#[test]
 fn depth_file_that_is_a_pose_graph_by_metadata() {
     contract_violation("bad_depth_graph_kind.onnx", GraphKind::Depth, "dfinenet.graph");
 }

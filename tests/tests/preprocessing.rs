@@ -46,7 +46,7 @@ fn rgb_non_integer_shrink_weights_by_coverage() {
 }
 
 #[test]
-fn depth_downsampling_never_averages_missing_into_valid() {
+fn depth_downsampling_averages_valid_samples_only() {
     #[rustfmt::skip]
     let d: [f32; 16] = [
         0.0, 2.0,   0.0, 0.0,
@@ -58,8 +58,9 @@ fn depth_downsampling_never_averages_missing_into_valid() {
     let depth = SparseDepth::packed_f32(&d, 4, 4);
     let mut out = [9.0f32; 4];
     let valid = sparse_depth_to_input(&depth, 2, 2, 0.5, &mut out);
-    // one valid sample: kept as is (not 2.0/4); none valid: 0; several: the nearest
-    assert_eq!(out, [2.0 * 0.5, 0.0, 3.0 * 0.5, 4.0 * 0.5]);
+    // one valid sample: kept as is (not 2.0/4); none valid: 0; several: their mean, with
+    // NaN, negative and infinite samples left out like missing ones
+    assert_eq!(out, [2.0 * 0.5, 0.0, 4.0 * 0.5, 4.0 * 0.5]);
     assert_eq!(valid, 3);
 }
 
@@ -92,7 +93,7 @@ fn depth_stride_is_respected() {
     let depth = SparseDepth { stride_px: 3, ..SparseDepth::packed_f32(&d, 2, 2) };
     let mut out = [0.0f32; 1];
     sparse_depth_to_input(&depth, 1, 1, 1.0, &mut out);
-    assert_eq!(out, [1.0]);
+    assert_eq!(out, [2.5]);
 }
 
 #[test]

@@ -2,7 +2,8 @@
 //! PyTorch gave at export for the same two frames (< 1e-4): the third leg of the export
 //! parity check (PyTorch ↔ onnxruntime is `train/tests/test_export.py`).
 
-use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Intrinsics, ModelSource};
+use dfinenet_runtime::preprocess::sparse_depth_to_input;
+use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Intrinsics, ModelSource, SparseDepth};
 use dfinenet_tests::{shipped_model_dir, Reference};
 
 // The product's allocator: engines reserve fixed memory by default (design §8).
@@ -33,4 +34,21 @@ fn shipped_model_matches_pytorch() {
     }
     let diff = pose.iter().zip(&reference.expected_pose_frame1).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(diff < reference.tolerance, "pose differs from PyTorch by {diff}: {pose:?}");
+}
+
+/// The runtime reduces sparse depth exactly as training did (contract version 2's block mean):
+/// the reference holds a sensor-resolution map and `dfinenet_train`'s reduction of it.
+#[test]
+fn sparse_reduction_matches_training() {
+    let reference = Reference::load_from(&shipped_model_dir("dfinenet-rt").join("reference"));
+    let r = reference.reduction.as_ref().expect("the shipped reference must carry a reduction case");
+    let (w, h) = (reference.width as usize, reference.height as usize);
+    let mut out = vec![-1.0f32; w * h];
+    let depth = SparseDepth::packed_u16(&r.depth, reference.depth_scale, r.width, r.height);
+    let valid = sparse_depth_to_input(&depth, w, h, 1.0, &mut out);
+    assert_eq!(valid as usize, r.expected_m.iter().filter(|&&d| d > 0.0).count());
+    assert!(r.height as usize > h, "the case must be at a higher resolution than the model's");
+    for (i, (a, b)) in out.iter().zip(&r.expected_m).enumerate() {
+        assert!((a - b).abs() <= 1e-6 * b.max(1.0), "pixel {i}: runtime {a} m, training {b} m");
+    }
 }

@@ -21,6 +21,7 @@ from PIL import Image
 from scipy.spatial.transform import Rotation, Slerp
 
 from . import sensors
+from .augment import augment_pair
 
 PRESETS = {  # width, height, fx, fy, cx, cy (design §5)
     "fr1": (640, 480, 517.3, 516.5, 318.6, 255.3),
@@ -227,18 +228,20 @@ def resize_rgb8(rgb: np.ndarray, h: int, w: int) -> np.ndarray:
 
 
 def resize_depth(depth: np.ndarray, h: int, w: int) -> np.ndarray:
-    """Nearest valid surface: the minimum valid depth of each block (the runtime's rule for
-    integer ratios); missing stays missing, never blended into valid depth."""
+    """Block mean of the valid samples (contract version 2, the runtime's rule for integer
+    ratios): unbiased for noisy samples, missing stays missing, never blended with zeros.
+    Used for sparse input and for supervision alike."""
     sh, sw = depth.shape
     if (sh, sw) == (h, w):
-        return depth.astype(np.float32)
+        return np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
     if sh % h or sw % w:
         raise TumError(f"depth {sw}×{sh} is not an integer multiple of the model's {w}×{h}")
     fy, fx = sh // h, sw // w
-    blocks = depth.reshape(h, fy, w, fx).transpose(0, 2, 1, 3).reshape(h, w, fy * fx)
-    blocks = np.where(np.isfinite(blocks) & (blocks > 0), blocks, np.inf)
-    out = blocks.min(-1)
-    return np.where(np.isfinite(out), out, 0.0).astype(np.float32)
+    blocks = depth.reshape(h, fy, w, fx)
+    valid = np.isfinite(blocks) & (blocks > 0)
+    count = valid.sum((1, 3))
+    total = np.where(valid, blocks, 0.0).sum((1, 3), dtype=np.float64)
+    return np.where(count > 0, total / np.maximum(count, 1), 0.0).astype(np.float32)
 
 
 # ---- training pairs -------------------------------------------------------------------------
@@ -249,7 +252,7 @@ class LoadedSequence:
     """One sequence in memory: images and supervision at the model resolution, ground truth
     also at the sensor resolution, where the sensor models corrupt it (as a real sensor
     would) before the runtime's own downsampling — so training sees what deployment sees
-    (density after the block reduction, and its nearest-surface bias on noisy samples)."""
+    (density and noise after the block reduction)."""
 
     name: str
     rgb: torch.Tensor  # [N,3,H,W] uint8, area-resized
@@ -278,11 +281,16 @@ class PairSampler:
     """Random consecutive pairs from in-memory sequences, sparse input corrupted on the fly
     at the sensor resolution and reduced to the model's as the runtime does."""
 
-    def __init__(self, sequences: list[LoadedSequence], sensor: str = "mix", seed: int = 0, folder_sensor_p: float = 0.15):
-        self.seqs = [s for s in sequences if s.rgb.shape[0] >= 2]
-        if not self.seqs:
+    def __init__(
+        self, sequences: list[LoadedSequence], sensor: str = "mix", seed: int = 0, folder_sensor_p: float = 0.15, augment: bool = True, weights: list[float] | None = None
+    ):
+        keep = [i for i, s in enumerate(sequences) if s.rgb.shape[0] >= 2]
+        if not keep:
             raise ValueError("no sequence with at least two frames")
-        self.sensor, self.folder_sensor_p = sensor, folder_sensor_p
+        self.seqs = [sequences[i] for i in keep]
+        w = np.array([weights[i] if weights else 1.0 for i in keep], np.float64)
+        self.p = w / w.sum()  # chance of drawing each sequence
+        self.sensor, self.folder_sensor_p, self.augment = sensor, folder_sensor_p, augment
         self.rng = np.random.default_rng(seed)
 
     def _sparse(self, s: LoadedSequence, i: int) -> np.ndarray:
@@ -290,16 +298,19 @@ class PairSampler:
             name = list(s.folder_sensors)[self.rng.integers(len(s.folder_sensors))]
             return s.folder_sensors[name][i, 0].numpy()
         h, w = s.gt.shape[-2:]
-        measured = sensors.apply(self.sensor, s.gt_sensor[i].float().numpy(), s.k_sensor, self.rng)
+        measured = sensors.apply(self.sensor, s.gt_sensor[i].float().numpy(), s.k_sensor, self.rng, s.rgb[i].numpy())
         return resize_depth(measured, h, w)
 
     def batch(self, n: int) -> dict[str, torch.Tensor]:
         out: dict[str, list] = {k: [] for k in ("rgb_prev", "rgb_cur", "sparse_prev", "sparse_cur", "gt_prev", "gt_cur", "k")}
         for _ in range(n):
-            s = self.seqs[self.rng.integers(len(self.seqs))]
+            s = self.seqs[self.rng.choice(len(self.seqs), p=self.p)]
             i = int(self.rng.integers(1, s.rgb.shape[0]))
-            for tag, j in (("prev", i - 1), ("cur", i)):
-                out[f"rgb_{tag}"].append(s.rgb[j].float() / 255.0)
+            rgb = [s.rgb[i - 1].float() / 255.0, s.rgb[i].float() / 255.0]
+            if self.augment:
+                rgb = augment_pair(rgb, self.rng)
+            for tag, j, image in (("prev", i - 1, rgb[0]), ("cur", i, rgb[1])):
+                out[f"rgb_{tag}"].append(image)
                 out[f"gt_{tag}"].append(s.gt[j])
                 out[f"sparse_{tag}"].append(torch.from_numpy(self._sparse(s, j))[None])
             out["k"].append(torch.from_numpy(s.k).float())

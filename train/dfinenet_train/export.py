@@ -8,7 +8,9 @@ convolutions, the explainability-mask decoder left out: the runtime needs only t
 both carrying the contract metadata. With --reference-sequence it also writes
 NAME/reference/: two consecutive frames of that sequence at the model resolution (raw RGB8
 and u16 sparse depth, TUM factor 5000) and PyTorch's outputs for them, in the fixture
-manifest format the Rust tests read, so the runtime is checked against PyTorch (< 1e-4).
+manifest format the Rust tests read, so the runtime is checked against PyTorch (< 1e-4); and
+one sparse map at the sequence's sensor resolution with training's reduction of it, so the
+runtime's reduction is checked against training's.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 import onnx
 import torch
 
-from . import CONTRACT_VERSION, sensors
+from . import CONTRACT_VERSION, SPARSE_REDUCTION, sensors
 from .data import TumSequence, pose_input, resize_depth, resize_rgb8
 from .model import DFineNet
 from .onnx_passes import constant_resize_scales
@@ -63,6 +65,7 @@ def metadata(model: DFineNet, graph: str, training_data: str, revision: str) -> 
         "dfinenet.pose_width": str(pw),
         "dfinenet.input_scale": repr(model.input_scale),
         "dfinenet.normalisation": "(pixel/255-0.5)/0.5",
+        "dfinenet.sparse_reduction": SPARSE_REDUCTION,
         "dfinenet.pose_convention": "sfmlearner-xyz;T_prev_from_cur;tx,ty,tz,rx,ry,rz;m,rad",
         "dfinenet.training_data": training_data,
         "dfinenet.git_revision": revision,
@@ -134,6 +137,7 @@ def reference_frames(model: DFineNet, seq: TumSequence, out: Path, first: int = 
             pose = model.pose_net(pose_input(rgbs[1], rgbs[0], ph, pw))[0].double().tolist()
     finally:
         model.pose_net.export_pose_only = False
+    reduction = _reduction_case(seq, first, h, w, ref, rng)
     manifest = {
         "width": w,
         "height": h,
@@ -142,10 +146,22 @@ def reference_frames(model: DFineNet, seq: TumSequence, out: Path, first: int = 
         "frames": frames,
         "expected_pose_frame1": pose,
         "tolerance": 1e-4,
+        "reduction": reduction,
         "generator": f"PyTorch {torch.__version__} (dfinenet_train.export), frames {first},{first + 1} of {seq.root.name}, paper sensor seed {seed}",
     }
     (ref / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
+
+
+def _reduction_case(seq: TumSequence, i: int, h: int, w: int, ref: Path, rng: np.random.Generator) -> dict:
+    """A sensor-resolution sparse map (a denser, noisy paper-protocol draw, so blocks hold
+    several samples) and training's reduction of it, for the runtime's test of the same rule."""
+    measured = sensors.paper(seq.read_depth(i), rng, keep=0.3, noise=0.1)
+    raw = np.round(measured * DEPTH_FACTOR_U16).clip(0, 65535).astype("<u2")
+    reduced = resize_depth(raw.astype(np.float32) / np.float32(DEPTH_FACTOR_U16), h, w).astype("<f4")
+    (ref / "reduction_sensor_depth.u16le").write_bytes(raw.tobytes())
+    (ref / "reduction_expected_m.f32le").write_bytes(reduced.tobytes())
+    return {"width": int(raw.shape[1]), "height": int(raw.shape[0]), "depth_u16": "reduction_sensor_depth.u16le", "expected_m": "reduction_expected_m.f32le"}
 
 
 def main(argv: list[str] | None = None) -> None:

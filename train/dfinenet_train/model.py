@@ -14,7 +14,7 @@ class DFineNet(nn.Module):
     def __init__(self, config: str = "realtime", input_scale: float = INPUT_SCALE_INDOOR, depth_size=None, pose_size=None):
         super().__init__()
         self.config = config
-        self.depth_net, self.pose_net = nets.build(config)
+        self.depth_net, self.pose_net = nets.build(config, input_scale)
         default_depth, default_pose = nets.RESOLUTIONS[config]
         self.depth_size = tuple(depth_size or default_depth)
         self.pose_size = tuple(pose_size or default_pose)

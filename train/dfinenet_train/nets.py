@@ -1,22 +1,28 @@
 """The two configurations of DFineNet's depth and pose networks.
 
-Both take the contract's inputs and give its outputs (design §4): depth net (rgb normalised
-(x−0.5)/0.5, sparse = metres × input_scale) → depth in metres, with the output head inside
-the net; pose net (current | previous image, 6 channels) → [tx,ty,tz,rx,ry,rz] T_prev←cur,
-plus explainability masks at 4 scales for training only (2 channels: one per warp direction).
+Both take the contract's inputs and give its outputs (docs/design.md §4): depth net (rgb
+normalised (x−0.5)/0.5, sparse = metres × input_scale) → depth in metres; pose net (current |
+previous image, 6 channels) → [tx,ty,tz,rx,ry,rz] T_prev←cur, plus explainability masks at 4
+scales for training only (2 channels: one per warp direction).
+
+Depth is pass-through by construction (contract version 2): the graph first fills its own
+sparse input classically (``fill.pull_push``), the net sees that fill and predicts, per pixel
+of the depth resolution, a log-correction δ of it and a confidence c in the pixel's own input
+sample; depth = c·sample + (1 − c)·fill·exp(δ) where a sample exists, fill·exp(δ) elsewhere.
+A net whose prediction layer is zero outputs the fill exactly (a test), so training starts
+from interpolation and only has to learn where RGB says it is wrong (edges, surfaces between
+samples, noisy samples to distrust).
 
 - ``realtime``: re-architected for tract on 2 cores (measured with the runtime, see
-  benches/): strided stems, a slim encoder to 1/16, a decoder of 1×1 conv → nearest ×2 →
-  add skip → 3×3 (tract's bilinear Resize cost 8 ms of a 33 ms frame), a 1-channel head at
-  1/2 resolution upsampled ×2; pose: six stride-2 3×3 convs at half the depth resolution.
+  benches/): strided stems (RGB; fill + validity), a slim encoder to 1/16, a decoder of 1×1
+  conv → nearest ×2 → add skip → 3×3 (tract's bilinear Resize cost 8 ms of a 33 ms frame),
+  the prediction at 1/2 resolution as 2×2 sub-pixels, DepthToSpace to full resolution (no
+  high-resolution thin convolution); pose: six stride-2 3×3 convs at half the depth resolution.
   BatchNorm follows every conv and is folded into it at export.
 - ``paper``: Ma et al.'s depth completion net (separate RGB and sparse first convolutions,
   ResNet-34 encoder without stem downsampling, transposed-convolution decoder with skips)
-  with DFineNet's change — the last layer's ReLU replaced by normalisation + ELU — and
-  SfMLearner's PoseExpNet. No pretrained weights (nothing is downloaded).
-
-DFineNet's head is used by both: depth = ELU(BN(conv(x))) + 1 + floor, so the depth is
-positive everywhere and linear (not saturating) for large values.
+  ending in the same pass-through prediction, and SfMLearner's PoseExpNet. No pretrained
+  weights (nothing is downloaded).
 """
 
 from __future__ import annotations
@@ -25,7 +31,10 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from .fill import pull_push
+
 DEPTH_FLOOR_M = 0.05
+MAX_LOG_CORRECTION = 4.0  # fill·e^±4: a factor 55 either way, and never inf
 POSE_SCALE = 0.01  # SfMLearner: small initial motions
 
 
@@ -33,17 +42,39 @@ def conv_bn_relu(cin: int, cout: int, k: int = 3, stride: int = 1) -> nn.Sequent
     return nn.Sequential(nn.Conv2d(cin, cout, k, stride, k // 2, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
 
 
-class DepthHead(nn.Module):
-    """DFineNet's output head: conv → BatchNorm → ELU, shifted to positive metres."""
+class PassThrough(nn.Module):
+    """Prediction layer → depth in metres: δ and c from features at 1/`up` resolution, as
+    up×up sub-pixels (DepthToSpace), applied to the fill and the input samples."""
 
-    def __init__(self, cin: int, k: int = 3, init_depth_m: float = 2.5):
+    def __init__(self, cin: int, up: int):
         super().__init__()
-        self.conv = nn.Conv2d(cin, 1, k, 1, k // 2, bias=False)
-        self.norm = nn.BatchNorm2d(1)
-        nn.init.constant_(self.norm.bias, init_depth_m - 1.0 - DEPTH_FLOOR_M)
+        self.up = up
+        self.pred = nn.Conv2d(cin, 2 * up * up, 1)
+        nn.init.zeros_(self.pred.weight)  # zero correction: the net starts as the fill
+        nn.init.zeros_(self.pred.bias)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return F.elu(self.norm(self.conv(x))) + (1.0 + DEPTH_FLOOR_M)
+    def forward(self, feats: torch.Tensor, sample_m: torch.Tensor, fill_m: torch.Tensor) -> torch.Tensor:
+        x = self.pred(feats)
+        if self.up > 1:
+            x = F.pixel_shuffle(x, self.up)
+        delta = x[:, 0:1].clamp(-MAX_LOG_CORRECTION, MAX_LOG_CORRECTION)
+        confidence = torch.sigmoid(x[:, 1:2]) * (sample_m > 0).to(x.dtype)
+        depth = confidence * sample_m + (1.0 - confidence) * (fill_m * torch.exp(delta))
+        return depth.clamp(min=DEPTH_FLOOR_M)
+
+
+class SparseInput(nn.Module):
+    """The graph's own view of `sparse`: samples and their fill in metres, and the stem
+    input (fill in input units and validity)."""
+
+    def __init__(self, input_scale: float):
+        super().__init__()
+        self.input_scale = input_scale
+
+    def forward(self, sparse: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        fill = pull_push(sparse)
+        valid = (sparse > 0).to(sparse.dtype)
+        return sparse / self.input_scale, fill / self.input_scale, torch.cat([fill, valid], 1)
 
 
 def pose_head(cin: int) -> nn.Conv2d:
@@ -69,12 +100,13 @@ def up_to(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
 
 
 class RealtimeDepthNet(nn.Module):
-    def __init__(self, width: float = 1.0):
+    def __init__(self, input_scale: float, width: float = 1.0):
         super().__init__()
+        self.sparse_input = SparseInput(input_scale)
         c = [max(8, int(round(v * width))) for v in (16, 24, 32, 48, 64)]
         c0 = c[0] + c[0] // 2
         self.rgb_stem = conv_bn_relu(3, c[0], 3, 2)  # 1/2, separate first convs (Ma et al.)
-        self.sparse_stem = conv_bn_relu(1, c[0] // 2, 3, 2)
+        self.sparse_stem = conv_bn_relu(2, c[0] // 2, 3, 2)
         self.enc1 = conv_bn_relu(c0, c[1], 3, 2)  # 1/4
         self.enc2 = nn.Sequential(conv_bn_relu(c[1], c[2], 3, 2), conv_bn_relu(c[2], c[2]))  # 1/8
         self.enc3 = nn.Sequential(conv_bn_relu(c[2], c[4], 3, 2), conv_bn_relu(c[4], c[4]))  # 1/16
@@ -84,17 +116,18 @@ class RealtimeDepthNet(nn.Module):
         self.ref1 = conv_bn_relu(c[1], c[1])
         self.lat1 = nn.Conv2d(c[1], c0, 1)
         self.ref0 = conv_bn_relu(c0, c0)
-        self.head = DepthHead(c0)
+        self.head = PassThrough(c0, up=2)
 
     def forward(self, rgb: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([self.rgb_stem(rgb), self.sparse_stem(sparse)], 1)
+        sample_m, fill_m, stem_in = self.sparse_input(sparse)
+        x = torch.cat([self.rgb_stem(rgb), self.sparse_stem(stem_in)], 1)
         e1 = self.enc1(x)
         e2 = self.enc2(e1)
         e3 = self.enc3(e2)
         d2 = self.ref2(F.relu(up_to(self.lat3(e3), e2) + e2))
         d1 = self.ref1(F.relu(up_to(self.lat2(d2), e1) + e1))
         d0 = self.ref0(F.relu(up_to(self.lat1(d1), x) + x))
-        return up_to(self.head(d0), rgb)
+        return self.head(d0, sample_m, fill_m)
 
 
 class MaskDecoder(nn.Module):
@@ -177,9 +210,10 @@ def _crop_cat(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 class PaperDepthNet(nn.Module):
     """Ma et al. (2019) self-supervised sparse-to-dense net, ResNet-34, input at full resolution."""
 
-    def __init__(self):
+    def __init__(self, input_scale: float):
         super().__init__()
-        self.conv1_d = conv_bn_relu(1, 16)
+        self.sparse_input = SparseInput(input_scale)
+        self.conv1_d = conv_bn_relu(2, 16)
         self.conv1_img = conv_bn_relu(3, 48)
         self.conv2 = resnet_layer(64, 64, 3, 1)  # ResNet-34 layer1, no stem downsampling
         self.conv3 = resnet_layer(64, 128, 4, 2)
@@ -191,10 +225,11 @@ class PaperDepthNet(nn.Module):
         self.convt3 = convt_bn_relu(384, 64)
         self.convt2 = convt_bn_relu(192, 64)
         self.convt1 = convt_bn_relu(128, 64, stride=1)
-        self.head = DepthHead(128)  # DFineNet: normalisation + ELU instead of the final ReLU
+        self.head = PassThrough(128, up=1)
 
     def forward(self, rgb: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
-        c1 = torch.cat([self.conv1_d(sparse), self.conv1_img(rgb)], 1)
+        sample_m, fill_m, stem_in = self.sparse_input(sparse)
+        c1 = torch.cat([self.conv1_d(stem_in), self.conv1_img(rgb)], 1)
         c2 = self.conv2(c1)
         c3 = self.conv3(c2)
         c4 = self.conv4(c3)
@@ -205,7 +240,7 @@ class PaperDepthNet(nn.Module):
         y = _crop_cat(self.convt3(y), c3)
         y = _crop_cat(self.convt2(y), c2)
         y = _crop_cat(self.convt1(y), c1)
-        return self.head(y)
+        return self.head(y, sample_m, fill_m)
 
 
 class PoseExpNet(nn.Module):
@@ -247,12 +282,12 @@ class PoseExpNet(nn.Module):
         return pose, outs[::-1]  # 1/2 … 1/16 of the pose input, finest first
 
 
-def build(config: str, with_mask: bool = True) -> tuple[nn.Module, nn.Module]:
+def build(config: str, input_scale: float, with_mask: bool = True) -> tuple[nn.Module, nn.Module]:
     """(depth net, pose net) of a named configuration."""
     if config == "realtime":
-        return RealtimeDepthNet(), RealtimePoseNet(with_mask=with_mask)
+        return RealtimeDepthNet(input_scale), RealtimePoseNet(with_mask=with_mask)
     if config == "paper":
-        return PaperDepthNet(), PoseExpNet(with_mask=with_mask)
+        return PaperDepthNet(input_scale), PoseExpNet(with_mask=with_mask)
     raise ValueError(f"unknown config '{config}' (expected 'realtime' or 'paper')")
 
 

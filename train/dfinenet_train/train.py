@@ -15,6 +15,7 @@ import json
 import logging
 import pickle
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import torch
@@ -30,14 +31,14 @@ def make_optimizer(model: torch.nn.Module, lr: float = 1e-4) -> torch.optim.Opti
     return torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.999), weight_decay=3e-4)
 
 
-def save_checkpoint(path: Path, model: DFineNet, opt, step: int, sampler: PairSampler, args: dict, elapsed_s: float) -> None:
+def save_checkpoint(path: Path, model: DFineNet, opt, step: int, sampler_rng: bytes, args: dict, elapsed_s: float) -> None:
     tmp = path.with_suffix(".tmp")
     torch.save(
         {
             "model": model.state_dict(),
             "optimizer": opt.state_dict(),
             "step": step,
-            "sampler_rng": pickle.dumps(sampler.rng.bit_generator.state),
+            "sampler_rng": sampler_rng,  # the state that draws step + 1's batch
             "config": model.config,
             "depth_size": model.depth_size,
             "pose_size": model.pose_size,
@@ -57,6 +58,15 @@ def load_model(path: str | Path) -> tuple[DFineNet, dict]:
     return model, ckpt
 
 
+def group_weights(sim: list, real: list, real_share: float) -> list[float]:
+    """Per-sequence draw weights: `real_share` of the pairs from the real sequences, the rest
+    from the others, each group in proportion to its sequences' frame counts."""
+    if not real or not sim:
+        return [1.0] * (len(sim) + len(real))
+    n_sim, n_real = sum(len(s.rgb) for s in sim), sum(len(s.rgb) for s in real)
+    return [(1.0 - real_share) * len(s.rgb) / n_sim for s in sim] + [real_share * len(s.rgb) / n_real for s in real]
+
+
 def train(args: argparse.Namespace) -> dict:
     torch.manual_seed(args.seed)
     if args.threads:
@@ -65,9 +75,10 @@ def train(args: argparse.Namespace) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     model = DFineNet(args.config, args.input_scale, args.depth_size, args.pose_size)
     h, w = model.depth_size
-    seqs = [load_sequence(TumSequence.open(p), h, w) for p in args.data]
-    log.info("loaded %d sequences, %d frames at %dx%d", len(seqs), sum(s.rgb.shape[0] for s in seqs), w, h)
-    sampler = PairSampler(seqs, args.sensor, args.seed)
+    sim = [load_sequence(TumSequence.open(p), h, w) for p in args.data]
+    real = [load_sequence(TumSequence.open(p), h, w) for p in args.real]
+    log.info("loaded %d + %d real sequences, %d + %d frames at %dx%d", len(sim), len(real), sum(len(s.rgb) for s in sim), sum(len(s.rgb) for s in real), w, h)
+    sampler = PairSampler(sim + real, args.sensor, args.seed, weights=group_weights(sim, real, args.real_share))
     opt = make_optimizer(model, args.lr)
     step, elapsed = 0, 0.0
     ckpt_path = out / "last.pt"
@@ -90,22 +101,29 @@ def train(args: argparse.Namespace) -> dict:
     history = []
     t0 = time.perf_counter()
     bar = tqdm(range(step, args.steps), initial=step, total=args.steps, desc="train", disable=args.quiet)
+    # the next batch is drawn on a thread while this one trains (numpy and PIL release the GIL)
+    prefetch = ThreadPoolExecutor(1)
+    rng_state = pickle.dumps(sampler.rng.bit_generator.state)
+    upcoming = prefetch.submit(sampler.batch, args.batch)
     for step in bar:
-        batch = sampler.batch(args.batch)
+        batch = upcoming.result()
+        rng_state = pickle.dumps(sampler.rng.bit_generator.state)
+        upcoming = prefetch.submit(sampler.batch, args.batch)
         loss, terms, _, _ = model(batch)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         now = elapsed + time.perf_counter() - t0
-        writer.writerow([step + 1, f"{float(loss):.6f}", *(f"{terms[k]:.6f}" for k in ("supervised", "photometric", "smoothness", "mask")), f"{now:.1f}"])
-        history.append(float(loss))
+        writer.writerow([step + 1, f"{float(loss.detach()):.6f}", *(f"{terms[k]:.6f}" for k in ("supervised", "photometric", "smoothness", "mask")), f"{now:.1f}"])
+        history.append(float(loss.detach()))
         bar.set_postfix(loss=f"{float(loss):.4f}", sup=f"{terms['supervised']:.4f}", pho=f"{terms['photometric']:.4f}")
         if (step + 1) % args.checkpoint_every == 0:
             loss_file.flush()
-            save_checkpoint(ckpt_path, model, opt, step + 1, sampler, vars(args), now)
+            save_checkpoint(ckpt_path, model, opt, step + 1, rng_state, vars(args), now)
+    prefetch.shutdown(cancel_futures=True)
     loss_file.close()
     total = elapsed + time.perf_counter() - t0
-    save_checkpoint(ckpt_path, model, opt, args.steps, sampler, vars(args), total)
+    save_checkpoint(ckpt_path, model, opt, args.steps, rng_state, vars(args), total)
     summary = {"steps": args.steps, "seconds": total, "first_losses": history[:5], "last_losses": history[-5:]}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
@@ -119,12 +137,14 @@ def size(s: str) -> tuple[int, int]:
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m dfinenet_train.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", nargs="+", required=True, help="TUM-layout sequence folders")
+    ap.add_argument("--real", nargs="*", default=[], help="real TUM-layout sequences (sampled apart, see --real-share)")
+    ap.add_argument("--real-share", type=float, default=0.4, help="fraction of training pairs drawn from --real")
     ap.add_argument("--out", required=True, help="run folder (checkpoints, losses.csv)")
     ap.add_argument("--config", default="realtime", choices=["realtime", "paper"])
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--lr", type=float, default=1e-4)
-    ap.add_argument("--sensor", default="mix", help="paper, clean, lidar16/32/64, mix")
+    ap.add_argument("--sensor", default="mix", help="one of dfinenet_train.sensors.NAMES (default mix)")
     ap.add_argument("--input-scale", type=float, default=1.0 / 15.0, help="sparse input = metres × this (paper: 1/15 indoor)")
     ap.add_argument("--depth-size", type=size, default=None, help="HxW of the depth net (config default)")
     ap.add_argument("--pose-size", type=size, default=None, help="hxw of the pose net (config default)")

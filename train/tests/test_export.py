@@ -45,7 +45,7 @@ def _ort_outputs(folder):
 def _assert_constant_resize_scales(g):
     """Every Resize gets constant scales, never a size computed in the graph (tract lowers only
     the former to its fast upsampling)."""
-    consts = {t.name for t in g.graph.initializer}
+    consts = {t.name for t in g.graph.initializer} | {o for n in g.graph.node if n.op_type == "Constant" for o in n.output}
     for n in g.graph.node:
         if n.op_type == "Resize":
             assert len(n.input) == 3 and n.input[2] in consts, f"{n.name}: {list(n.input)}"

@@ -1,7 +1,9 @@
-//! PNG reading and writing (the `png` crate): RGB8 colour images and 16-bit depth.
+//! Image reading and writing: PNG (the `png` crate) for colour and 16-bit depth, and JPEG
+//! colour images (the `zune-jpeg` crate), which recorded datasets and robot logs often hold.
+//! The format is told by the file's first bytes, not its name.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter};
+use std::io::BufWriter;
 use std::path::Path;
 
 use super::TumError;
@@ -60,10 +62,41 @@ pub struct Image {
     pub samples: Vec<u16>,
 }
 
-/// Reads a PNG of any common kind (palette and grey+alpha expanded, alpha dropped).
+const JPEG_MAGIC: [u8; 3] = [0xFF, 0xD8, 0xFF];
+
+/// Reads a PNG of any common kind (palette and grey+alpha expanded, alpha dropped) or an
+/// 8-bit JPEG (grey or colour; CMYK and YCCK converted to RGB).
 pub fn read(path: &Path) -> Result<Image, TumError> {
-    let file = File::open(path).map_err(|source| TumError::Io { path: path.to_path_buf(), source })?;
-    let mut decoder = png::Decoder::new(BufReader::new(file));
+    let bytes = std::fs::read(path).map_err(|source| TumError::Io { path: path.to_path_buf(), source })?;
+    if bytes.starts_with(&JPEG_MAGIC) {
+        return read_jpeg(path, &bytes);
+    }
+    read_png(path, &bytes)
+}
+
+fn read_jpeg(path: &Path, bytes: &[u8]) -> Result<Image, TumError> {
+    use zune_jpeg::zune_core::bytestream::ZCursor;
+    use zune_jpeg::zune_core::colorspace::ColorSpace;
+    use zune_jpeg::zune_core::options::DecoderOptions;
+
+    let mut probe = zune_jpeg::JpegDecoder::new(ZCursor::new(bytes));
+    probe.decode_headers().map_err(|e| image_err(path, e))?;
+    let grey = probe.input_colorspace() == Some(ColorSpace::Luma);
+    let out = if grey { ColorSpace::Luma } else { ColorSpace::RGB };
+    let options = DecoderOptions::default().jpeg_set_out_colorspace(out);
+    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+    let pixels = decoder.decode().map_err(|e| image_err(path, e))?;
+    let info = decoder.info().ok_or_else(|| image_err(path, "no JPEG header"))?;
+    let channels = if grey { 1 } else { 3 };
+    let (width, height) = (u32::from(info.width), u32::from(info.height));
+    if pixels.len() != width as usize * height as usize * channels {
+        return Err(image_err(path, format!("decoded {} bytes for {width}×{height}×{channels}", pixels.len())));
+    }
+    Ok(Image { width, height, channels, bit_depth: 8, samples: pixels.into_iter().map(u16::from).collect() })
+}
+
+fn read_png(path: &Path, bytes: &[u8]) -> Result<Image, TumError> {
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(png::Transformations::EXPAND);
     let mut reader = decoder.read_info().map_err(|e| image_err(path, e))?;
     let mut buf = vec![0; reader.output_buffer_size().ok_or_else(|| image_err(path, "image too large"))?];

@@ -294,18 +294,23 @@ impl TumSequence {
         Ok(Self { root, calibration, frames, sensors })
     }
 
-    /// RGB8 of frame `k` (checked against the calibration's size).
+    /// RGB8 of frame `k` (checked against the calibration's size): 8-bit RGB or grey, PNG or
+    /// JPEG; grey is repeated into the three channels.
     pub fn rgb(&self, k: usize) -> Result<Vec<u8>, TumError> {
         let path = &self.frames[k].rgb;
         let img = png_io::read(path)?;
         self.check_size(path, &img)?;
-        if img.channels != 3 || img.bit_depth != 8 {
+        if !matches!(img.channels, 1 | 3) || img.bit_depth != 8 {
             return Err(TumError::Image {
                 path: path.clone(),
-                message: format!("expected 8-bit RGB, got {} channel(s) at {} bits", img.channels, img.bit_depth),
+                message: format!(
+                    "expected 8-bit RGB or grey, got {} channel(s) at {} bits",
+                    img.channels, img.bit_depth
+                ),
             });
         }
-        Ok(img.samples.iter().map(|&v| v as u8).collect())
+        let repeat = 4 - img.channels; // 1 → 3 copies, 3 → 1
+        Ok(img.samples.iter().flat_map(|&v| std::iter::repeat_n(v as u8, repeat)).collect())
     }
 
     /// Ground-truth depth of frame `k`, metres (0 = missing).
