@@ -1,13 +1,21 @@
 #!/usr/bin/env bash
 # The model card's accuracy figures (models/dfinenet-rt/MODEL_CARD.md), reproducibly:
-# simulates the held-out synthetic test split (seeds and scenes the training never saw),
-# runs the shipped model through the Rust engine (`dfinenet run`), and scores it and the
-# classical baselines on the very same sparse input with `dfinenet eval`, under the paper
-# protocol (7 %, σ = 0.5·D) and with clean sparse input (7 %, no noise).
+# runs the shipped model through the Rust engine (`dfinenet run`) and scores it and the
+# classical baselines on the very same sparse input with `dfinenet eval`, on
+#   1. the held-out synthetic test split (seeds and scenes the training never saw), under the
+#      paper protocol (7 %, σ = 0.5·D) and with clean sparse input (7 %, no noise);
+#   2. the same indoor sequences with every other sensor model (lidar16/32/64, stereo, tof,
+#      vio: a few hundred textured points);
+#   3. the real validation sequences of train/real_data_sources.json (never trained on),
+#      paper protocol and clean, when they have been extracted (python -m dfinenet_train.real_data);
+#   4. one real KITTI frame with its own LiDAR scan.
+# Two jobs at a time (the machine's two cores).
 #
 #   bash scripts/model-card-eval.sh [OUT_DIR]     (default /var/tmp/dfinenet-model-card)
 #
-# Writes OUT_DIR/eval_<sequence>_<input>.json and prints/writes OUT_DIR/summary.md.
+# Frames per sequence: DFN_EVAL_FRAMES (test split, default 30), DFN_EVAL_SENSOR_FRAMES (per
+# sensor, 10), DFN_EVAL_REAL_FRAMES (real, 60). Writes OUT_DIR/eval_<sequence>_<input>.json
+# and prints/writes OUT_DIR/summary.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
@@ -18,6 +26,10 @@ export RUST_LOG="${RUST_LOG:-warn}"
 model="${DFINENET_MODEL:-models/dfinenet-rt}"   # the files the binary embeds; read from disk so a rebuild is not needed
 mkdir -p "$out"
 
+frames="${DFN_EVAL_FRAMES:-30}" sensor_frames="${DFN_EVAL_SENSOR_FRAMES:-10}" real_frames="${DFN_EVAL_REAL_FRAMES:-60}"
+real="${DFN_REAL:-/var/tmp/dfinenet-real}"
+jobs="$out/jobs.txt"; : >"$jobs"
+
 # scene seed motion: the test split (training used seeds 100–111, see MODEL_CARD.md)
 split=("room 900 handheld" "room 901 aerial" "corridor 900 handheld" "corridor 901 ground" "street 900 handheld")
 for spec in "${split[@]}"; do
@@ -25,13 +37,27 @@ for spec in "${split[@]}"; do
   seq="$out/test/${scene}_${seed}_${motion}"
   [ -f "$seq/groundtruth.txt" ] || "$bin" sim --out "$seq" --frames 60 --seed "$seed" --scene "$scene" \
     --motion "$motion" --sensor paper --intrinsics fr1 --moving 1 >/dev/null
-  for input in paper clean; do
-    name="$(basename "$seq")_$input"
-    "$bin" run --input "$seq" --out "$out/run_$name" --model "$model" --corrupt "$input" --seed 1 --quiet >/dev/null
-    "$bin" eval --gt "$seq" --pred "$out/run_$name" --baselines --json "$out/eval_$name.json" >/dev/null
-    echo "scored $name" >&2
-  done
+  for input in paper clean; do echo "$seq $input $frames $(basename "$seq")" >>"$jobs"; done
+  if [ "$scene" != street ]; then
+    for input in lidar16 lidar32 lidar64 stereo tof vio; do echo "$seq $input $sensor_frames $(basename "$seq")" >>"$jobs"; done
+  fi
 done
+for name in $(python3 -c 'import json; print(" ".join(s["name"] for s in json.load(open("train/real_data_sources.json")) if s["split"] == "validation"))'); do
+  if [ -f "$real/$name/rgb.txt" ]; then
+    for input in paper clean; do echo "$real/$name $input $real_frames real_$name" >>"$jobs"; done
+  else
+    echo "no $real/$name (python -m dfinenet_train.real_data $name): skipped" >&2
+  fi
+done
+score() { # sequence input frames name
+  local name="$4_$2"
+  "$bin" run --input "$1" --out "$out/run_$name" --model "$model" --corrupt "$2" --seed 1 --frames "$3" --quiet >/dev/null
+  "$bin" eval --gt "$1" --pred "$out/run_$name" --baselines --frames "$3" --json "$out/eval_$name.json" >/dev/null
+  echo "scored $name" >&2
+}
+export -f score; export bin out model
+xargs -P 2 -L 1 bash -c 'score "$@"' _ <"$jobs"
+
 # One real frame: KITTI depth completion 2011_09_26 drive 0001 frame 5 (CC BY-NC-SA; read in
 # place from the shared data folder, never copied into the project), laid out as a one-frame
 # TUM folder of symbolic links: RGB image_02, its projected Velodyne scan as the sensor input,

@@ -1,49 +1,119 @@
 #!/usr/bin/env python3
-"""Summarises `dfinenet eval` JSON reports (scripts/model-card-eval.sh) as Markdown tables:
-per input (paper protocol / clean), the mean over the indoor test sequences of each method's
-depth metrics, then the out-of-domain street sequence, then pose (ours vs constant identity).
-Standard library only."""
+"""Summarises `dfinenet eval` JSON reports (scripts/model-card-eval.sh) as Markdown tables,
+with the depth targets of the model card checked and printed as PASS/FAIL:
+
+- real validation sequences (never trained on), paper protocol: RMSE ≤ 0.7 × the kNN median
+  of the same samples; clean 7 %: RMSE ≤ nearest fill and ≤ IP-Basic;
+- the synthetic indoor test split, per sensor: ours against the best classical baseline;
+- the real KITTI frame with its LiDAR scan: RMSE ≤ IP-Basic.
+
+Then pose (ours vs constant identity). Standard library only.
+
+  python3 scripts/model_card_table.py OUT_DIR
+"""
 
 import json
 import sys
 from pathlib import Path
 from statistics import mean
 
+OURS = "DFineNet-RT (ours)"
+KNN, NEAREST, IP_BASIC = "kNN median (k=5)", "nearest fill", "IP-Basic"
+METRICS = ("rmse_mm", "mae_mm", "irmse_per_km", "imae_per_km")
+LABELS = {
+    "paper": "paper protocol (7 %, σ = 0.5·D)",
+    "clean": "clean 7 % (no noise)",
+    "lidar16": "16-beam LiDAR",
+    "lidar32": "32-beam LiDAR",
+    "lidar64": "64-beam LiDAR",
+    "stereo": "stereo (holes at low texture)",
+    "tof": "ToF (dense, ≤ 5 m)",
+    "vio": "400 VIO points (5 % noise)",
+    "velodyne": "its Velodyne scan",
+}
+
 out = Path(sys.argv[1])
-reports = {p.stem[len("eval_"):]: json.loads(p.read_text()) for p in sorted(out.glob("eval_*.json"))}
+reports = {p.stem[len("eval_") :]: json.loads(p.read_text()) for p in sorted(out.glob("eval_*.json"))}
+verdicts: list[tuple[str, bool]] = []
 
 
-def rows(names, inp):
-    table = {}
+def methods(names: list[str], inp: str) -> dict[str, dict[str, float]]:
+    """Each method's metrics, averaged over the sequences `names` with input `inp`."""
+    table: dict[str, list[dict]] = {}
     for name in names:
         r = reports[f"{name}_{inp}"]
-        methods = [("DFineNet-RT (ours)", r["ours"]["depth"])] + [(n, d) for n, d in r["baselines"]]
-        for method, d in methods:
+        for method, d in [(OURS, r["ours"]["depth"])] + [(n, d) for n, d in r["baselines"]]:
             table.setdefault(method, []).append(d)
+    return {m: {k: mean(d[k] for d in ds) for k in METRICS} | {"images": sum(d["images"] for d in ds)} for m, ds in table.items()}
+
+
+def table(ms: dict[str, dict[str, float]]) -> str:
     lines = ["| method | RMSE (mm) | MAE (mm) | iRMSE (1/km) | iMAE (1/km) |", "|---|---:|---:|---:|---:|"]
-    for method, ds in table.items():
-        m = {k: mean(d[k] for d in ds) for k in ("rmse_mm", "mae_mm", "irmse_per_km", "imae_per_km")}
+    for method, m in ms.items():
         lines.append(f"| {method} | {m['rmse_mm']:.0f} | {m['mae_mm']:.0f} | {m['irmse_per_km']:.1f} | {m['imae_per_km']:.1f} |")
     return "\n".join(lines)
 
 
-seqs = sorted({k.rsplit("_", 1)[0] for k in reports if not k.startswith("kitti")})
-indoor = [s for s in seqs if not s.startswith("street")]
-street = [s for s in seqs if s.startswith("street")]
-labels = {"paper": "paper protocol (7 %, σ = 0.5·D)", "clean": "clean sparse input (7 %, no noise)"}
-print(f"Indoor test sequences: {', '.join(indoor)} (60 frames each, 640×480, TUM fr1 intrinsics)\n")
+def check(what: str, ok: bool) -> str:
+    verdicts.append((what, ok))
+    return f"{'PASS' if ok else 'FAIL'}: {what}"
+
+
+inputs_of = lambda name: sorted(k[len(name) + 1 :] for k in reports if k.startswith(name + "_"))  # noqa: E731
+names = sorted({k.rsplit("_", 1)[0] for k in reports})
+real = [n for n in names if n.startswith("real_")]
+sim = [n for n in names if not n.startswith(("real_", "kitti"))]
+indoor = [s for s in sim if not s.startswith("street")]
+street = [s for s in sim if s.startswith("street")]
+
+for name in real:
+    print(f"### Real validation: {name[len('real_'):]} (never trained on)\n")
+    for inp in inputs_of(name):
+        ms = methods([name], inp)
+        ours = ms[OURS]["rmse_mm"]
+        print(f"**{LABELS.get(inp, inp)}**, {ms[OURS]['images']:.0f} frames\n\n{table(ms)}\n")
+        if inp == "paper":
+            print(check(f"{name} paper: RMSE {ours:.0f} mm ≤ 0.7 × kNN median {ms[KNN]['rmse_mm']:.0f} mm", ours <= 0.7 * ms[KNN]["rmse_mm"]) + "\n")
+        if inp == "clean":
+            best = min(ms[NEAREST]["rmse_mm"], ms[IP_BASIC]["rmse_mm"])
+            print(check(f"{name} clean: RMSE {ours:.0f} mm ≤ nearest fill {ms[NEAREST]['rmse_mm']:.0f} and IP-Basic {ms[IP_BASIC]['rmse_mm']:.0f} mm", ours <= best) + "\n")
+
+print(f"### Synthetic test split: {', '.join(indoor)} (640×480, TUM fr1 intrinsics)\n")
+print("**Depth per sensor, mean over the indoor test sequences: ours against the best classical baseline**\n")
+print("| sensor | frames | ours RMSE (mm) | best classical | its RMSE (mm) | ours / best | |")
+print("|---|---:|---:|---|---:|---:|---|")
+for inp in LABELS:
+    if not all(f"{s}_{inp}" in reports for s in indoor) or not indoor:
+        continue
+    ms = methods(indoor, inp)
+    ours = ms[OURS]["rmse_mm"]
+    best = min((m for m in ms if m != OURS), key=lambda m: ms[m]["rmse_mm"])
+    ok = ours <= ms[best]["rmse_mm"]
+    verdicts.append((f"synthetic {inp}: ours {ours:.0f} mm vs {best} {ms[best]['rmse_mm']:.0f} mm", ok))
+    print(f"| {LABELS[inp]} | {ms[OURS]['images']:.0f} | {ours:.0f} | {best} | {ms[best]['rmse_mm']:.0f} | {ours / ms[best]['rmse_mm']:.2f} | {'PASS' if ok else 'FAIL'} |")
+print()
 for inp in ("paper", "clean"):
-    print(f"**Depth, {labels[inp]}, mean over the indoor sequences**\n\n{rows(indoor, inp)}\n")
-for inp in ("paper", "clean"):
-    if street:
-        print(f"**Depth, {labels[inp]}, street (out of the training domain)**\n\n{rows(street, inp)}\n")
-print("**Pose (paper-protocol input), per sequence**\n")
-print("| sequence | ATE ours (m) | ATE identity (m) | RPE trans ours (m) | RPE trans identity (m) | RPE rot ours (deg) | RPE rot identity (deg) |")
-print("|---|---:|---:|---:|---:|---:|---:|")
-for s in seqs:
-    o = reports[f"{s}_paper"]["ours"]
-    p, i = o["pose"], o["identity_pose"]
-    print(f"| {s} | {p['ate_rmse_m']:.3f} | {i['ate_rmse_m']:.3f} | {p['rpe_trans_rmse_m']:.4f} | {i['rpe_trans_rmse_m']:.4f} | {p['rpe_rot_rmse_deg']:.3f} | {i['rpe_rot_rmse_deg']:.3f} |")
+    if indoor and all(f"{s}_{inp}" in reports for s in indoor):
+        print(f"**Depth, {LABELS[inp]}, mean over the indoor test sequences**\n\n{table(methods(indoor, inp))}\n")
+    if street and f"{street[0]}_{inp}" in reports:
+        print(f"**Depth, {LABELS[inp]}, street (out of the training domain)**\n\n{table(methods(street, inp))}\n")
+
 if "kitti_velodyne" in reports:
-    print("\n**Depth, one real KITTI frame (2011_09_26 drive 0001 frame 5, its Velodyne scan as input; outdoor, out of the training domain)**\n")
-    print(rows(["kitti"], "velodyne"))
+    ms = methods(["kitti"], "velodyne")
+    print("**Depth, one real KITTI frame (2011_09_26 drive 0001 frame 5, its Velodyne scan as input; outdoor, out of the training domain)**\n")
+    print(table(ms) + "\n")
+    print(check(f"KITTI frame: RMSE {ms[OURS]['rmse_mm']:.0f} mm ≤ IP-Basic {ms[IP_BASIC]['rmse_mm']:.0f} mm", ms[OURS]["rmse_mm"] <= ms[IP_BASIC]["rmse_mm"]) + "\n")
+
+print("**Pose (paper-protocol input), per sequence: ours, identity, constant velocity from the true past (CV)**\n")
+print("| sequence | frames | ATE ours / identity / CV (m) | RPE trans ours / identity / CV (mm) | RPE rot ours / identity / CV (deg) |")
+print("|---|---:|---|---|---|")
+for s in real + sim:
+    if f"{s}_paper" not in reports:
+        continue
+    o = reports[f"{s}_paper"]["ours"]
+    runs = [o["pose"], o["identity_pose"], o.get("constant_velocity_truth_pose") or {}]
+    cell = lambda key, scale, fmt: " / ".join(format(r[key] * scale, fmt) if key in r else "–" for r in runs)  # noqa: E731
+    print(f"| {s} | {runs[0]['poses']} | {cell('ate_rmse_m', 1, '.3f')} | {cell('rpe_trans_rmse_m', 1000, '.1f')} | {cell('rpe_rot_rmse_deg', 1, '.3f')} |")
+
+passed = sum(ok for _, ok in verdicts)
+print(f"\n**Depth targets: {passed} of {len(verdicts)} PASS**" + "".join(f"\n- {'PASS' if ok else 'FAIL'}: {w}" for w, ok in verdicts))

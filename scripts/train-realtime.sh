@@ -3,13 +3,14 @@
 # part of CI. Needs the dfinenet binary (cargo build --release -p dfinenet-cli) and the bare git
 # mirrors of the real sources in train/real_data_sources.json (DFN_MIRROR, default /work/.mirror).
 #
-#   bash scripts/train-realtime.sh [WORK_DIR] [STEPS]   (default /var/tmp/dfinenet-train, 3000)
+#   bash scripts/train-realtime.sh [WORK_DIR]     (default /var/tmp/dfinenet-train)
 #
 # Data: 12 simulated indoor sequences at 640×480 (TUM fr1 optics), sparse input corrupted at
 # 640×480 by the on-the-fly sensor mix and reduced to the model's 320×240 by the runtime's own
 # block-mean rule; and the real sequences of split "train" (Kinect depth as supervision and as
 # the source of the corrupted input), drawn for --real-share of the pairs. The real sequences of
-# split "validation" are never read here. Resumable: run it again to continue.
+# split "validation" are never read here. Two stages: 1200 steps, then 900 more from its
+# weights with a fresh optimiser (--init). Resumable: run it again to continue.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
@@ -36,8 +37,10 @@ real="$work/real"
 "$python" -m dfinenet_train.real_data --mirror "${DFN_MIRROR:-/work/.mirror}" --out "$real" >/dev/null
 train_real=$("$python" -c 'from dfinenet_train.real_data import sources; print(" ".join(s["name"] for s in sources("train") if "layout" in s))')
 
-"$python" -m dfinenet_train.train --data "$work"/data640/* --real $(for n in $train_real; do echo "$real/$n"; done) \
-  --real-share 0.4 --out "$work/run" --steps "${2:-3000}" --batch 8 --lr 2e-4 --threads 2 --resume
-"$python" -m dfinenet_train.export --checkpoint "$work/run/last.pt" --out models/dfinenet-rt \
+data=(--data "$work"/data640/* --real $(for n in $train_real; do echo "$real/$n"; done) --real-share 0.4)
+"$python" -m dfinenet_train.train "${data[@]}" --out "$work/run" --steps 1200 --batch 8 --lr 2e-4 --threads 2 --resume
+"$python" -m dfinenet_train.train "${data[@]}" --out "$work/run2" --init "$work/run/last.pt" --steps 900 --batch 8 \
+  --lr 2e-4 --threads 2 --resume
+"$python" -m dfinenet_train.export --checkpoint "$work/run2/last.pt" --out models/dfinenet-rt \
   --reference-sequence "$work/data640/room_handheld_100" \
   --training-data "dfinenet sim: 12 indoor sequences at 640x480 (rooms seeds 100-105, corridors 106-111) + real: $train_real (40 % of pairs); sensor mix (paper, clean, random density/noise, lidar, tof, stereo, vio, outliers), RGB augmentation"

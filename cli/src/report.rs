@@ -46,6 +46,29 @@ pub struct Metrics {
     pub pose: Option<PoseMetrics>,
     /// The constant-identity baseline (the camera never moves) on the same timestamps.
     pub identity_pose: Option<PoseMetrics>,
+    /// Constant velocity from the estimate's own past: each frame repeats the previous
+    /// estimated motion (causal; what a motion prior alone would give).
+    #[serde(default)]
+    pub constant_velocity_pose: Option<PoseMetrics>,
+    /// Constant velocity from the true past: each frame repeats the previous true motion
+    /// (the bar a pose estimate must clear on a smoothly moving camera).
+    #[serde(default)]
+    pub constant_velocity_truth_pose: Option<PoseMetrics>,
+}
+
+/// The trajectory that starts where `poses` starts and repeats, at each step, the previous
+/// step's motion of `poses` (the first step does not move).
+fn constant_velocity(poses: &[trajectory::Stamped]) -> Vec<trajectory::Stamped> {
+    let mut out: Vec<trajectory::Stamped> = Vec::with_capacity(poses.len());
+    for (k, (t, _)) in poses.iter().enumerate() {
+        let pose = match k {
+            0 => poses[0].1,
+            1 => out[0].1,
+            _ => out[k - 1].1 * (poses[k - 2].1.inverse() * poses[k - 1].1),
+        };
+        out.push((*t, pose));
+    }
+    out
 }
 
 /// Latency percentiles of the engine's whole call, ms.
@@ -115,7 +138,15 @@ impl Scorer {
         let identity: Vec<trajectory::Stamped> =
             self.estimate.iter().map(|(t, _)| (*t, Isometry3::identity())).collect();
         let identity_pose = pose_metrics(&self.reference, &identity);
-        (depth.is_some() || pose.is_some()).then_some(Metrics { depth, pose, identity_pose })
+        let constant_velocity_pose = pose_metrics(&self.reference, &constant_velocity(&self.estimate));
+        let constant_velocity_truth_pose = pose_metrics(&self.reference, &constant_velocity(&self.reference));
+        (depth.is_some() || pose.is_some()).then_some(Metrics {
+            depth,
+            pose,
+            identity_pose,
+            constant_velocity_pose,
+            constant_velocity_truth_pose,
+        })
     }
 }
 
@@ -175,9 +206,60 @@ pub fn tables(ours: Option<&Metrics>, baselines: &[(String, DepthMetrics)]) -> S
     }
     if let Some(p) = ours.and_then(|m| m.pose.as_ref()) {
         out += &format!("\n{POSE_HEADER}\n{}\n", pose_row("dfinenet", p));
-        if let Some(i) = ours.and_then(|m| m.identity_pose.as_ref()) {
-            out += &format!("{}\n", pose_row("identity (baseline)", i));
+        let baselines = ours.map(|m| {
+            [
+                ("identity (baseline)", m.identity_pose),
+                ("const. vel., own past", m.constant_velocity_pose),
+                ("const. vel., true past", m.constant_velocity_truth_pose),
+            ]
+        });
+        for (name, b) in baselines.into_iter().flatten() {
+            if let Some(b) = b {
+                out += &format!("{}\n", pose_row(name, &b));
+            }
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dfinenet_runtime::nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    /// A camera moving 1 cm and turning 1° per frame, then stopping.
+    fn moving(n: usize, stop_at: usize) -> Vec<trajectory::Stamped> {
+        let step = Isometry3::from_parts(
+            Translation3::new(0.01, 0.0, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 1f64.to_radians()),
+        );
+        let mut pose = Isometry3::identity();
+        (0..n)
+            .map(|k| {
+                if k > 0 && k < stop_at {
+                    pose *= step;
+                }
+                (k as f64 / 30.0, pose)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn constant_velocity_repeats_the_previous_motion() {
+        let truth = moving(20, 20);
+        let cv = constant_velocity(&truth);
+        assert_eq!(cv[1].1, truth[0].1, "the first step does not move");
+        // from the third frame on, a constant motion is predicted exactly
+        for k in 2..20 {
+            let step_true = truth[k - 1].1.inverse() * truth[k].1;
+            let step_cv = cv[k - 1].1.inverse() * cv[k].1;
+            assert!((step_true.translation.vector - step_cv.translation.vector).norm() < 1e-12, "frame {k}");
+        }
+        // a camera that stops: the prior overshoots once, then is right again
+        let stopping = moving(20, 10);
+        let m = pose_metrics(&stopping, &constant_velocity(&stopping)).unwrap();
+        let i = pose_metrics(&stopping, &stopping.iter().map(|(t, _)| (*t, Isometry3::identity())).collect::<Vec<_>>())
+            .unwrap();
+        assert!(m.rpe_trans_rmse_m < i.rpe_trans_rmse_m, "{m:?} vs identity {i:?}");
+    }
 }

@@ -1,6 +1,7 @@
 """The paper's four losses (§IV) and their weighted sum.
 
-L = α·L_D + β·L_Epho + γ·L_smo + θ·L_E with (α, β, γ, θ) = (1.0, 0.1, 0.1, 0.2).
+L = α·L_D + β·L_Epho + γ·L_smo + θ·L_E with (α, β, γ, θ) = (1.0, 0.1, 0.1, 0.2), plus ρ·L_rel
+with ρ = 1.0, our addition.
 
 - L_D, supervised: squared error on pixels with valid ground truth (mean over those pixels,
   as Ma et al.'s masked MSE; the paper writes the sum), in metres².
@@ -12,6 +13,11 @@ L = α·L_D + β·L_Epho + γ·L_smo + θ·L_E with (α, β, γ, θ) = (1.0, 0.1
 - L_smo: L1 of the second-order gradients (xx, yy, xy) of inverse depth at the same scales
   with the same 1/(2s) weights; inverse depth so that any plane costs exactly 0.
 - L_E: binary cross-entropy of Ê^(s) against 1 (SfMLearner), so the mask cannot collapse to 0.
+- L_rel (not in the paper): mean |pred − gt| / gt on the same pixels. L_D in metres² is
+  ruled by the noisiest inputs and the farthest pixels; trading a few centimetres of error on
+  accurate input for decimetres on noisy input lowers it. The relative term makes the
+  accurate-input case count in proportion, so the net keeps what interpolation already gets
+  right (the model card's "never worse than interpolation").
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ import torch.nn.functional as F
 from .geometry import invert_rigid, inverse_warp, scale_intrinsics
 
 SCALES = 4
-WEIGHTS = {"supervised": 1.0, "photometric": 0.1, "smoothness": 0.1, "mask": 0.2}
+WEIGHTS = {"supervised": 1.0, "relative": 1.0, "photometric": 0.1, "smoothness": 0.1, "mask": 0.2}
+TERMS = tuple(WEIGHTS)
 
 
 def supervised_loss(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
@@ -33,6 +40,15 @@ def supervised_loss(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
     if not bool(valid.any()):
         return pred.sum() * 0.0
     return ((pred - torch.where(valid, gt, torch.zeros_like(gt)))[valid] ** 2).mean()
+
+
+def relative_loss(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+    """Masked mean absolute relative error |pred − gt| / gt."""
+    valid = torch.isfinite(gt) & (gt > 0)
+    if not bool(valid.any()):
+        return pred.sum() * 0.0
+    g = torch.where(valid, gt, torch.ones_like(gt))
+    return ((pred - g).abs() / g)[valid].mean()
 
 
 def second_order_smoothness(depth: torch.Tensor) -> torch.Tensor:
@@ -137,6 +153,7 @@ def total_loss(
     """The weighted sum and each term (for logging)."""
     terms = {
         "supervised": 0.5 * (supervised_loss(depth_prev, gt_prev) + supervised_loss(depth_cur, gt_cur)),
+        "relative": 0.5 * (relative_loss(depth_prev, gt_prev) + relative_loss(depth_cur, gt_cur)),
         "photometric": photometric_loss(pair, depth_prev, depth_cur, prev_from_cur, masks),
         "smoothness": smoothness_loss([depth_prev, depth_cur]),
         "mask": mask_regularisation(masks),

@@ -65,7 +65,12 @@ class PassThrough(nn.Module):
 
 class SparseInput(nn.Module):
     """The graph's own view of `sparse`: samples and their fill in metres, and the stem
-    input (fill in input units and validity)."""
+    input — fill in input units, validity, and each sample's relative deviation from the
+    4×4-block mean of the fill around it. The deviation is what tells accurate input (≈ 0)
+    from noisy input (the paper protocol's ≈ ±0.5), so the net can trust the one and smooth
+    the other."""
+
+    STEM_CHANNELS = 3
 
     def __init__(self, input_scale: float):
         super().__init__()
@@ -74,7 +79,9 @@ class SparseInput(nn.Module):
     def forward(self, sparse: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         fill = pull_push(sparse)
         valid = (sparse > 0).to(sparse.dtype)
-        return sparse / self.input_scale, fill / self.input_scale, torch.cat([fill, valid], 1)
+        block = F.interpolate(F.avg_pool2d(fill, 4), scale_factor=4.0, mode="nearest")
+        deviation = (valid * (sparse - block) / block.clamp(min=1e-6)).clamp(-2.0, 2.0)
+        return sparse / self.input_scale, fill / self.input_scale, torch.cat([fill, valid, deviation], 1)
 
 
 def pose_head(cin: int) -> nn.Conv2d:
@@ -106,7 +113,7 @@ class RealtimeDepthNet(nn.Module):
         c = [max(8, int(round(v * width))) for v in (16, 24, 32, 48, 64)]
         c0 = c[0] + c[0] // 2
         self.rgb_stem = conv_bn_relu(3, c[0], 3, 2)  # 1/2, separate first convs (Ma et al.)
-        self.sparse_stem = conv_bn_relu(2, c[0] // 2, 3, 2)
+        self.sparse_stem = conv_bn_relu(SparseInput.STEM_CHANNELS, c[0] // 2, 3, 2)
         self.enc1 = conv_bn_relu(c0, c[1], 3, 2)  # 1/4
         self.enc2 = nn.Sequential(conv_bn_relu(c[1], c[2], 3, 2), conv_bn_relu(c[2], c[2]))  # 1/8
         self.enc3 = nn.Sequential(conv_bn_relu(c[2], c[4], 3, 2), conv_bn_relu(c[4], c[4]))  # 1/16
@@ -213,7 +220,7 @@ class PaperDepthNet(nn.Module):
     def __init__(self, input_scale: float):
         super().__init__()
         self.sparse_input = SparseInput(input_scale)
-        self.conv1_d = conv_bn_relu(2, 16)
+        self.conv1_d = conv_bn_relu(SparseInput.STEM_CHANNELS, 16)
         self.conv1_img = conv_bn_relu(3, 48)
         self.conv2 = resnet_layer(64, 64, 3, 1)  # ResNet-34 layer1, no stem downsampling
         self.conv3 = resnet_layer(64, 128, 4, 2)

@@ -66,6 +66,13 @@ def _tum(src: dict, mirror: Path, out: Path) -> None:
         repo, rest = gt[len("github:") :].split("@", 1)
         commit, path = rest.split(":", 1)
         (out / "groundtruth.txt").write_bytes(_show(_git_dir(mirror, repo), commit, path))
+    if "intrinsics" in src:  # the folder is not named after its TUM sequence any more
+        _write_calibration(out, src["intrinsics"], src["depth_factor"])
+
+
+def _write_calibration(out: Path, k: dict, depth_factor: float) -> None:
+    keys = ("width", "height", "fx", "fy", "cx", "cy")
+    (out / "calibration.txt").write_text("".join(f"{key} {k[key]}\n" for key in keys) + f"depth_factor {depth_factor}\n")
 
 
 def _seven_scenes(src: dict, mirror: Path, out: Path) -> None:
@@ -90,8 +97,7 @@ def _seven_scenes(src: dict, mirror: Path, out: Path) -> None:
     (out / "rgb.txt").write_text("\n".join(rgb_lines) + "\n")
     (out / "depth.txt").write_text("\n".join(depth_lines) + "\n")
     (out / "groundtruth.txt").write_text("\n".join(gt_lines) + "\n")
-    calib = {"width": 640, "height": 480, "fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2], "depth_factor": src["depth_factor"]}
-    (out / "calibration.txt").write_text("".join(f"{key} {v}\n" for key, v in calib.items()))
+    _write_calibration(out, {"width": 640, "height": 480, "fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2]}, src["depth_factor"])
     shutil.rmtree(raw)
 
 

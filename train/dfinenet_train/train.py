@@ -22,6 +22,7 @@ import torch
 from tqdm import tqdm
 
 from .data import PairSampler, TumSequence, load_sequence
+from .losses import TERMS
 from .model import DFineNet
 
 log = logging.getLogger("dfinenet_train")
@@ -58,6 +59,22 @@ def load_model(path: str | Path) -> tuple[DFineNet, dict]:
     return model, ckpt
 
 
+def init_weights(model: DFineNet, state: dict) -> str:
+    """Loads `state` into `model`; a weight whose input-channel count grew (a stem given a new
+    input channel) keeps the old channels and starts the new ones at zero, so the net's
+    output is unchanged. Returns a summary."""
+    own = model.state_dict()
+    widened = []
+    for k, v in state.items():
+        if k in own and own[k].shape != v.shape and own[k].dim() == 4 and own[k].shape[0] == v.shape[0] and own[k].shape[1] > v.shape[1]:
+            w = torch.zeros_like(own[k])
+            w[:, : v.shape[1]] = v
+            state[k] = w
+            widened.append(k)
+    model.load_state_dict(state)
+    return f"widened {', '.join(widened)}" if widened else "all weights as they were"
+
+
 def group_weights(sim: list, real: list, real_share: float) -> list[float]:
     """Per-sequence draw weights: `real_share` of the pairs from the real sequences, the rest
     from the others, each group in proportion to its sequences' frame counts."""
@@ -84,8 +101,8 @@ def train(args: argparse.Namespace) -> dict:
     ckpt_path = out / "last.pt"
     if args.init and not (args.resume and ckpt_path.exists()):
         # fine-tuning: weights from another run, fresh optimiser and step count
-        model.load_state_dict(torch.load(args.init, map_location="cpu", weights_only=False)["model"])
-        log.info("initialised from %s", args.init)
+        copied = init_weights(model, torch.load(args.init, map_location="cpu", weights_only=False)["model"])
+        log.info("initialised from %s (%s)", args.init, copied)
     if args.resume and ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         model.load_state_dict(ckpt["model"])
@@ -96,7 +113,7 @@ def train(args: argparse.Namespace) -> dict:
     loss_file = (out / "losses.csv").open("a", newline="")
     writer = csv.writer(loss_file)
     if step == 0:
-        writer.writerow(["step", "loss", "supervised", "photometric", "smoothness", "mask", "seconds"])
+        writer.writerow(["step", "loss", *TERMS, "seconds"])
     model.train()
     history = []
     t0 = time.perf_counter()
@@ -114,9 +131,9 @@ def train(args: argparse.Namespace) -> dict:
         loss.backward()
         opt.step()
         now = elapsed + time.perf_counter() - t0
-        writer.writerow([step + 1, f"{float(loss.detach()):.6f}", *(f"{terms[k]:.6f}" for k in ("supervised", "photometric", "smoothness", "mask")), f"{now:.1f}"])
+        writer.writerow([step + 1, f"{float(loss.detach()):.6f}", *(f"{terms[k]:.6f}" for k in TERMS), f"{now:.1f}"])
         history.append(float(loss.detach()))
-        bar.set_postfix(loss=f"{float(loss):.4f}", sup=f"{terms['supervised']:.4f}", pho=f"{terms['photometric']:.4f}")
+        bar.set_postfix(loss=f"{float(loss.detach()):.4f}", sup=f"{terms['supervised']:.4f}", pho=f"{terms['photometric']:.4f}")
         if (step + 1) % args.checkpoint_every == 0:
             loss_file.flush()
             save_checkpoint(ckpt_path, model, opt, step + 1, rng_state, vars(args), now)

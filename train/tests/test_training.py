@@ -17,7 +17,7 @@ def test_twenty_steps_lower_the_loss(sim_sequence, tmp_path):
     first, last = summary["first_losses"], summary["last_losses"]
     assert sum(last) / len(last) < 0.8 * sum(first) / len(first), summary
     rows = list(csv.DictReader((tmp_path / "losses.csv").open()))
-    assert len(rows) == 20 and {"supervised", "photometric", "smoothness", "mask"} <= set(rows[0])
+    assert len(rows) == 20 and {"supervised", "relative", "photometric", "smoothness", "mask"} <= set(rows[0])
     assert json.loads((tmp_path / "summary.json").read_text())["steps"] == 20
 
 
