@@ -822,6 +822,13 @@ typedef struct dfn_shm_frame_header {
 #define DFN_STATUS_CALL_ORDER -43
 
 /**
+ * No result within the timeout and no service publishes results any more: it stopped or
+ * died (`dfn_client_wait_result`, `dfn_observer_wait_next`). The handle stays usable and is
+ * served again once a service of that name runs.
+ */
+#define DFN_STATUS_SERVICE_GONE -44
+
+/**
  * A Rust panic was caught; the handle is poisoned.
  */
 #define DFN_STATUS_PANIC -90
@@ -933,8 +940,9 @@ dfn_status dfn_client_publish(struct dfn_client *client,
  * `client` NULL or a live handle; `out_result` NULL or writable.
  *
  * # Errors
- * `DFN_STATUS_TIMEOUT` (> 0: no result in time — the frame was superseded by a newer one,
- * or the service is not running; `*out_result` untouched), `DFN_STATUS_INTERRUPTED` (> 0: a
+ * `DFN_STATUS_TIMEOUT` (> 0: no result in time while the service runs — the frame was
+ * superseded by a newer one; `*out_result` untouched), `DFN_STATUS_SERVICE_GONE` (no result
+ * and no service: it stopped or died; publish again once it is back), `DFN_STATUS_INTERRUPTED` (> 0: a
  * signal woke the wait; check your shutdown flag, then wait again if you like), `DFN_STATUS_NULL_ARGUMENT`,
  * `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`. The frame's own outcome
  * is `out_result->header->status`.
@@ -1015,7 +1023,7 @@ void dfn_observer_free(struct dfn_observer *observer);
  *
  * # Errors
  * `DFN_STATUS_TIMEOUT` / `DFN_STATUS_INTERRUPTED` (> 0, `*out_result` untouched),
- * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
+ * `DFN_STATUS_SERVICE_GONE` (no service runs), `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
  *
  * Real time: blocks at most `timeout_us` on a listener, no allocation.
  */

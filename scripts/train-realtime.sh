@@ -9,12 +9,13 @@
 # 640×480 by the on-the-fly sensor mix and reduced to the model's 320×240 by the runtime's own
 # block-mean rule; and the real sequences of split "train" (Kinect depth as supervision and as
 # the source of the corrupted input), drawn for --real-share of the pairs. The real sequences of
-# split "validation" are never read here. Two stages: 1200 steps, then 900 more from its
-# weights with a fresh optimiser (--init). Resumable: run it again to continue.
+# split "validation" are never read here. Three stages: 1200 steps; 900 more from its weights
+# with a fresh optimiser (--init); then, from stage 2's exported graphs (--init-onnx, BatchNorm
+# frozen), STAGE3_STEPS more with the fill-ratio loss. Resumable: run it again to continue.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
-bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/release/dfinenet}"
+bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/debug/dfinenet}"
 work="${1:-/var/tmp/dfinenet-train}"
 python="$(bash scripts/setup-train.sh)"
 export OMP_NUM_THREADS=2
@@ -41,6 +42,10 @@ data=(--data "$work"/data640/* --real $(for n in $train_real; do echo "$real/$n"
 "$python" -m dfinenet_train.train "${data[@]}" --out "$work/run" --steps 1200 --batch 8 --lr 2e-4 --threads 2 --resume
 "$python" -m dfinenet_train.train "${data[@]}" --out "$work/run2" --init "$work/run/last.pt" --steps 900 --batch 8 \
   --lr 2e-4 --threads 2 --resume
-"$python" -m dfinenet_train.export --checkpoint "$work/run2/last.pt" --out models/dfinenet-rt \
-  --reference-sequence "$work/data640/room_handheld_100" \
-  --training-data "dfinenet sim: 12 indoor sequences at 640x480 (rooms seeds 100-105, corridors 106-111) + real: $train_real (40 % of pairs); sensor mix (paper, clean, random density/noise, lidar, tof, stereo, vio, outliers), RGB augmentation"
+training_data="dfinenet sim: 12 indoor sequences at 640x480 (rooms seeds 100-105, corridors 106-111) + real: $train_real (40 % of pairs); sensor mix (paper, clean, random density/noise, lidar, tof, stereo, vio, outliers), RGB augmentation"
+[ -f "$work/stage2/depth.onnx" ] || "$python" -m dfinenet_train.export --checkpoint "$work/run2/last.pt" --out "$work/stage2" \
+  --reference-sequence "$work/data640/room_handheld_100" --training-data "$training_data"
+"$python" -m dfinenet_train.train "${data[@]}" --out "$work/run3" --init-onnx "$work/stage2" --steps "${STAGE3_STEPS:-1000}" \
+  --batch 8 --lr 1e-4 --threads 2 --resume
+"$python" -m dfinenet_train.export --checkpoint "$work/run3/last.pt" --out models/dfinenet-rt \
+  --reference-sequence "$work/data640/room_handheld_100" --training-data "$training_data"

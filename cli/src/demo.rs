@@ -55,6 +55,7 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
         out: run_dir.clone(),
         model: args.model.clone(),
         seq: SequenceFlags { sensor: Some("paper".into()), ..SequenceFlags::default() },
+        no_pose_refine: false,
         quiet: false,
     })?;
     let report = evaluate::evaluate(&EvalArgs {

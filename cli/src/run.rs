@@ -38,6 +38,10 @@ pub struct RunArgs {
     pub model: Option<PathBuf>,
     #[command(flatten)]
     pub seq: SequenceFlags,
+    /// The pose graph's estimate as it is, without the direct-alignment refinement
+    /// (docs/design.md §3, "Pose refinement"): for comparisons.
+    #[arg(long)]
+    pub no_pose_refine: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -76,7 +80,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
     let seq = open_sequence(&args.input, flags.intrinsics.as_deref())?;
     let input = SparseInput::from_flags(flags.sensor.as_deref(), flags.corrupt.as_deref(), flags.seed)?;
     input.check(&seq)?;
-    let (mut engine, model_name) = shipped::engine(args.model.as_deref())?;
+    let (mut engine, model_name) = shipped::engine(args.model.as_deref(), !args.no_pose_refine)?;
     let cam = seq.calibration.camera;
     let (w, h) = (cam.width, cam.height);
     let n = flags.frames.unwrap_or(seq.frames.len()).min(seq.frames.len());
@@ -92,7 +96,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
     let mut trajectory =
         String::from("# dfinenet run: T_world<-cam, world = first camera\n# timestamp tx ty tz qx qy qz qw\n");
     let mut timings =
-        String::from("timestamp,preprocess_ms,depth_graph_ms,pose_graph_ms,postprocess_ms,total_ms,flags\n");
+        String::from("timestamp,preprocess_ms,depth_graph_ms,pose_graph_ms,postprocess_ms,pose_refine_ms,total_ms,flags,refine_start,refined,refine_iterations,refine_cost,refine_inlier_share,refine_warped_share\n");
     let mut totals_ms = Vec::with_capacity(n);
     let mut scores = report::Scorer::default();
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(n as u64) };
@@ -125,16 +129,23 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
         let _ = write_tum_line(&mut trajectory, f.timestamp_s, &r.world_from_current);
         trajectory.push('\n');
         let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
-        let t = r.timings;
+        let (t, q) = (r.timings, r.pose_refine);
         let _ = writeln!(
             timings,
-            "{stamp},{:.3},{:.3},{:.3},{:.3},{:.3},{}",
+            "{stamp},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:?},{},{},{:.5},{:.3},{:.3}",
             ms(t.preprocess),
             ms(t.depth_graph),
             ms(t.pose_graph),
             ms(t.postprocess),
+            ms(t.pose_refine),
             ms(t.total),
-            r.flags.0
+            r.flags.0,
+            q.start,
+            u8::from(q.refined),
+            q.iterations,
+            q.cost,
+            q.inlier_share,
+            q.warped_share
         );
         totals_ms.push(ms(t.total));
         scores.add_depth(&sensor_depth, &gt);

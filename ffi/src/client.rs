@@ -132,6 +132,7 @@ fn status_of_client(e: &ClientError) -> dfn_status {
         ClientError::WrongLength { .. } => DFN_STATUS_FRAME_BUFFER,
         ClientError::WrongDepthFormat { .. } => DFN_STATUS_INVALID_ARGUMENT,
         ClientError::Timeout { .. } => DFN_STATUS_TIMEOUT,
+        ClientError::ServiceGone { .. } => DFN_STATUS_SERVICE_GONE,
         ClientError::Interrupted { .. } => DFN_STATUS_INTERRUPTED,
     }
 }
@@ -355,8 +356,9 @@ pub unsafe extern "C" fn dfn_client_publish(
 /// `client` NULL or a live handle; `out_result` NULL or writable.
 ///
 /// # Errors
-/// `DFN_STATUS_TIMEOUT` (> 0: no result in time — the frame was superseded by a newer one,
-/// or the service is not running; `*out_result` untouched), `DFN_STATUS_INTERRUPTED` (> 0: a
+/// `DFN_STATUS_TIMEOUT` (> 0: no result in time while the service runs — the frame was
+/// superseded by a newer one; `*out_result` untouched), `DFN_STATUS_SERVICE_GONE` (no result
+/// and no service: it stopped or died; publish again once it is back), `DFN_STATUS_INTERRUPTED` (> 0: a
 /// signal woke the wait; check your shutdown flag, then wait again if you like), `DFN_STATUS_NULL_ARGUMENT`,
 /// `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`. The frame's own outcome
 /// is `out_result->header->status`.
@@ -493,7 +495,7 @@ pub unsafe extern "C" fn dfn_observer_free(observer: *mut dfn_observer) {
 ///
 /// # Errors
 /// `DFN_STATUS_TIMEOUT` / `DFN_STATUS_INTERRUPTED` (> 0, `*out_result` untouched),
-/// `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
+/// `DFN_STATUS_SERVICE_GONE` (no service runs), `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
 ///
 /// Real time: blocks at most `timeout_us` on a listener, no allocation.
 #[no_mangle]

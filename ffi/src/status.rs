@@ -65,6 +65,10 @@ pub const DFN_STATUS_TRANSPORT: dfn_status = -41;
 pub const DFN_STATUS_PROTOCOL: dfn_status = -42;
 /// A call out of order: publish without a loaned slot, a second loan, read without a result.
 pub const DFN_STATUS_CALL_ORDER: dfn_status = -43;
+/// No result within the timeout and no service publishes results any more: it stopped or
+/// died (`dfn_client_wait_result`, `dfn_observer_wait_next`). The handle stays usable and is
+/// served again once a service of that name runs.
+pub const DFN_STATUS_SERVICE_GONE: dfn_status = -44;
 /// A Rust panic was caught; the handle is poisoned.
 pub const DFN_STATUS_PANIC: dfn_status = -90;
 /// An earlier panic poisoned this handle; free it and build a new one.
@@ -134,6 +138,7 @@ pub extern "C" fn dfn_status_str(status: dfn_status) -> *const c_char {
         DFN_STATUS_TRANSPORT => c"iceoryx2 refused a loan, send or receive",
         DFN_STATUS_PROTOCOL => c"malformed frame header: version, format or layout",
         DFN_STATUS_CALL_ORDER => c"call out of order: publish without a loan, a second loan, or no result held",
+        DFN_STATUS_SERVICE_GONE => c"no result: the service stopped or died; the handle is served again once it runs",
         DFN_STATUS_PANIC => c"a Rust panic was caught; the handle is poisoned",
         DFN_STATUS_POISONED => c"the handle is poisoned by an earlier panic",
         _ => c"unknown status",

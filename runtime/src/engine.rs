@@ -4,6 +4,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
 
+use crate::align::{AlignQuality, DirectAligner};
 use crate::contract::ModelMetadata;
 use crate::error::{EngineError, FrameError, GraphKind};
 use crate::frame::{Frame, Intrinsics};
@@ -39,6 +40,9 @@ pub struct EngineConfig {
     /// fixed pool's blocks exist before the first real frame (at least 2: the pose graph's
     /// allocations differ on the first run).
     pub warmup_frames: u32,
+    /// Refine the pose graph's estimate by direct alignment of the previous frame, with its
+    /// dense depth, onto the current one (docs/design.md §3, "Pose refinement").
+    pub refine_pose: bool,
 }
 
 impl EngineConfig {
@@ -54,6 +58,7 @@ impl EngineConfig {
             world_from_first: Isometry3::identity(),
             memory_budget_bytes: Some(memory::DEFAULT_BUDGET_BYTES),
             warmup_frames: 3,
+            refine_pose: true,
         }
     }
 }
@@ -96,8 +101,11 @@ pub struct StageTimings {
     pub depth_graph: Duration,
     /// Pose graph run (pose worker); zero when there was no previous frame.
     pub pose_graph: Duration,
-    /// Copy of depth out, resampling to sensor resolution, pose chaining.
+    /// Copy of depth out, resampling to sensor resolution, pose chaining (the pose
+    /// refinement included).
     pub postprocess: Duration,
+    /// Of `postprocess`: the pose refinement (direct alignment); zero when it did not run.
+    pub pose_refine: Duration,
     /// Whole call.
     pub total: Duration,
 }
@@ -130,6 +138,8 @@ pub struct FrameResult {
     /// Preemptions, page faults and migrations of the caller and both workers during this
     /// frame: where a slow frame's time went.
     pub threads: FrameThreads,
+    /// How the pose refinement went (its `start` is `None` when it did not run).
+    pub pose_refine: AlignQuality,
 }
 
 /// A graph runner is the job its worker runs.
@@ -152,6 +162,10 @@ pub struct Engine {
     pose_current: Vec<f32>,
     pose_previous: Vec<f32>,
     has_previous: bool,
+    /// Pose refinement; None when switched off.
+    aligner: Option<DirectAligner>,
+    /// `T_prev←cur` of the last accepted frame: the constant-velocity prior of the next one.
+    last_motion: Isometry3<f64>,
     last_timestamp_us: Option<u64>,
     trajectory: Trajectory,
     seq: u64,
@@ -217,6 +231,8 @@ impl Engine {
             pose_current: vec![0.0; pose_len],
             pose_previous: vec![0.0; pose_len],
             has_previous: false,
+            aligner: config.refine_pose.then(|| DirectAligner::new(pw as usize, ph as usize)),
+            last_motion: Isometry3::identity(),
             last_timestamp_us: None,
             trajectory: Trajectory::new(config.world_from_first),
             seq: 0,
@@ -319,20 +335,28 @@ impl Engine {
     /// Forgets the previous frame (e.g. after a camera gap): the next frame gets an
     /// identity relative pose and chains from the current world pose.
     pub fn drop_previous_frame(&mut self) {
+        self.forget_previous();
+    }
+
+    fn forget_previous(&mut self) {
         self.has_previous = false;
+        self.last_motion = Isometry3::identity();
+        if let Some(aligner) = self.aligner.as_mut() {
+            aligner.forget_previous();
+        }
     }
 
     /// Another camera stream follows (a second client, a restarted camera): the previous frame
     /// and its timestamp are forgotten — no pose across the switch, and the new stream's
     /// clock may start anywhere — while the trajectory and `seq` go on.
     pub fn begin_new_stream(&mut self) {
-        self.has_previous = false;
+        self.forget_previous();
         self.last_timestamp_us = None;
     }
 
     /// Starts over: previous frame and timestamps forgotten, trajectory back to its seed.
     pub fn reset(&mut self) {
-        self.has_previous = false;
+        self.forget_previous();
         self.last_timestamp_us = None;
         self.trajectory.reset();
         self.seq = 0;
@@ -406,6 +430,9 @@ impl Engine {
 
         let (pw, ph) = (self.metadata.pose_size.0 as usize, self.metadata.pose_size.1 as usize);
         preprocess::rgb_to_normalised_chw(&frame.rgb, pw, ph, &mut self.pose_current);
+        if let Some(aligner) = self.aligner.as_mut() {
+            aligner.set_current_image(&self.pose_current);
+        }
         let pose_started = if use_previous {
             let (current, previous) = (&self.pose_current, &self.pose_previous);
             let filled = self.pose.job_mut().and_then(|job| {
@@ -464,11 +491,28 @@ impl Engine {
             preprocess::resample_plane(depth, dw, dh, sensor, sw, sh);
         }
 
+        // Pose: the graph's estimate, refined by direct alignment when there is a previous frame.
+        let network = if use_previous { isometry_from_vec6(&pose_vec6) } else { Isometry3::identity() };
+        let refine_started = Instant::now();
+        let mut pose_refine = AlignQuality::default();
+        let mut prev_from_current = network;
+        if let Some(aligner) = self.aligner.as_mut() {
+            if use_previous && aligner.has_previous() {
+                let k = frame.intrinsics.scaled(frame.size(), self.metadata.pose_size);
+                (prev_from_current, pose_refine) = aligner.align(&k, &network, &self.last_motion);
+            }
+            aligner.set_current_depth(depth, dw, dh);
+        }
+        let pose_refine_time = refine_started.elapsed();
+
         // A frame that needed more than the fixed arena fails loudly (design §8).
         self.check_fixed_memory("a frame", overflows_before)?;
 
         // Commit: only now does the engine state change.
-        let prev_from_current = if use_previous { isometry_from_vec6(&pose_vec6) } else { Isometry3::identity() };
+        if let Some(aligner) = self.aligner.as_mut() {
+            aligner.commit();
+        }
+        self.last_motion = prev_from_current;
         let world_from_current = self.trajectory.push(&prev_from_current);
         std::mem::swap(&mut self.pose_current, &mut self.pose_previous);
         self.has_previous = true;
@@ -489,6 +533,7 @@ impl Engine {
                 depth_graph,
                 pose_graph,
                 postprocess: end - collected,
+                pose_refine: pose_refine_time,
                 total: end - start,
             },
             valid_depth_px,
@@ -496,6 +541,7 @@ impl Engine {
             model_valid_depth_px,
             model_intrinsics: frame.intrinsics.scaled(frame.size(), self.metadata.depth_size),
             threads,
+            pose_refine,
         })
     }
 

@@ -13,6 +13,7 @@ use dfinenet_ffi::{
     DFN_STATUS_TIMESTAMP,
 };
 use dfinenet_tests::Reference;
+use dfinenet_transport::ClientError;
 
 // The product's allocator: the in-process reference engine reserves fixed memory as the service does.
 #[global_allocator]
@@ -153,11 +154,20 @@ fn kill_9_of_the_service_then_a_restart_the_client_carries_on() {
         let seq = publish(&mut client, &r, k);
         assert_eq!(client.wait_result(seq, TIMEOUT).unwrap().header().status, 0);
     }
+    // While the service runs, a result that never comes (no such frame) is a plain timeout.
+    match client.wait_result(1_000_000, Duration::from_millis(20)) {
+        Err(ClientError::Timeout { .. }) => {}
+        other => panic!("service alive: {other:?}, expected Timeout"),
+    }
     service.kill_9();
-    // The camera keeps publishing into the void: never blocks, never fails.
+    // The camera keeps publishing into the void: never blocks, never fails; its waits say the
+    // service is gone, not merely that the frame timed out.
     for k in 3..6 {
         let seq = publish(&mut client, &r, k);
-        assert!(client.wait_result(seq, Duration::from_millis(50)).is_err(), "no service, no result");
+        match client.wait_result(seq, Duration::from_millis(50)) {
+            Err(ClientError::ServiceGone { seq: s }) => assert_eq!(s, seq),
+            other => panic!("after kill -9 of the service: {other:?}, expected ServiceGone"),
+        }
     }
     // A new service on the same name: starts cleanly (dead resources are cleaned up) ...
     let _service = ServiceProcess::start(&name);

@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::Command;
 
 use dfinenet_ffi::{dfn_frame_result, DFN_FLAG_NO_PREVIOUS_FRAME};
-use dfinenet_runtime::pose::{isometry_from_vec6, quaternion_xyzw, to_row_major};
+use dfinenet_runtime::pose::{quaternion_xyzw, to_row_major};
 use dfinenet_runtime::DepthOut;
 use dfinenet_tests::c_build::{compile, run, static_library, workspace, WARNINGS};
 use dfinenet_tests::{fixture_engine, fixtures_dir, model, Reference};
@@ -57,6 +57,10 @@ fn read_output(path: &Path, n: usize) -> Vec<(Vec<f32>, dfn_frame_result)> {
 /// (`engine_reference.rs`). tract's kernels, not the ABI, are the source; the ABI's own
 /// conversions (pose, matrices, counts, flags) are checked exactly against the C values.
 const CROSS_BINARY_TOLERANCE: f32 = 1e-5;
+/// The same for the poses: the pose refinement runs Gauss–Newton on that depth, which can
+/// move the answer by a few times the depth difference; 1e-4 (m, or matrix entries) is far
+/// below anything a trajectory would notice.
+const POSE_TOLERANCE: f64 = 1e-4;
 
 fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max)
@@ -75,17 +79,18 @@ fn check_against_rust(outputs: &[(Vec<f32>, dfn_frame_result)]) {
         assert_eq!(c_result.seq, r.seq);
         let pose_diff = max_abs_diff(&c_result.pose_vec6, &r.pose_vec6);
         assert!(pose_diff <= CROSS_BINARY_TOLERANCE, "frame {k}: pose differs by {pose_diff}");
-        // the ABI's own derivations from the C side's pose vector are exact
-        let c_prev = isometry_from_vec6(&c_result.pose_vec6);
-        assert_eq!(c_result.prev_from_current.matrix_row_major, to_row_major(&c_prev));
-        if k == 0 {
-            assert_eq!(c_result.world_from_current.matrix_row_major, to_row_major(&r.world_from_current));
-        } else {
-            let c_world = isometry_from_vec6(&outputs[0].1.pose_vec6) * c_prev;
-            let world = [c_result.world_from_current.matrix_row_major, to_row_major(&c_world)];
-            assert!(world[0].iter().zip(&world[1]).all(|(a, b)| (a - b).abs() < 1e-12), "world pose: {world:?}");
-            assert_eq!(c_result.world_from_current.quaternion_xyzw, quaternion_xyzw(&c_world));
-        }
+        // the poses (the graph's estimate refined by direct alignment on the same depth) agree
+        // within what the cross-binary depth difference can move them
+        let close = |c: &[f64; 16], rust: &[f64; 16]| c.iter().zip(rust).all(|(a, b)| (a - b).abs() < POSE_TOLERANCE);
+        let prev = [c_result.prev_from_current.matrix_row_major, to_row_major(&r.prev_from_current)];
+        assert!(close(&prev[0], &prev[1]), "frame {k}: prev_from_current {prev:?}");
+        let world = [c_result.world_from_current.matrix_row_major, to_row_major(&r.world_from_current)];
+        assert!(close(&world[0], &world[1]), "frame {k}: world_from_current {world:?}");
+        // the ABI's own derivation of the quaternion from the pose is exact
+        let q = quaternion_xyzw(&r.world_from_current);
+        let dq =
+            c_result.world_from_current.quaternion_xyzw.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(dq < POSE_TOLERANCE, "frame {k}: quaternion differs by {dq}");
         assert_eq!(c_result.flags & DFN_FLAG_NO_PREVIOUS_FRAME != 0, k == 0);
         assert_eq!(
             (c_result.valid_depth_px, c_result.model_valid_depth_px),

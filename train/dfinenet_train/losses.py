@@ -1,7 +1,7 @@
 """The paper's four losses (§IV) and their weighted sum.
 
-L = α·L_D + β·L_Epho + γ·L_smo + θ·L_E with (α, β, γ, θ) = (1.0, 0.1, 0.1, 0.2), plus ρ·L_rel
-with ρ = 1.0, our addition.
+L = α·L_D + β·L_Epho + γ·L_smo + θ·L_E with (α, β, γ, θ) = (1.0, 0.1, 0.1, 0.2), plus our
+additions ρ·L_rel + φ·L_fill with ρ = φ = 1.0.
 
 - L_D, supervised: squared error on pixels with valid ground truth (mean over those pixels,
   as Ma et al.'s masked MSE; the paper writes the sum), in metres².
@@ -18,6 +18,13 @@ with ρ = 1.0, our addition.
   accurate input for decimetres on noisy input lowers it. The relative term makes the
   accurate-input case count in proportion, so the net keeps what interpolation already gets
   right (the model card's "never worse than interpolation").
+- L_fill (not in the paper): per image, the RMSE of the prediction divided by the RMSE of the
+  classical fill of the same input (``fill.pull_push``, what the graph starts from), averaged
+  over the batch. It is the model card's own yardstick — "how much better than interpolation"
+  — and it weighs every image alike whatever its sensor: an image whose input is accurate has
+  a small fill error, so every millimetre the net adds there costs as much as a decimetre
+  where the input is noisy. The denominator is floored at 2 cm so an almost exact fill does
+  not blow the term up.
 """
 
 from __future__ import annotations
@@ -27,10 +34,12 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from .fill import pull_push
 from .geometry import invert_rigid, inverse_warp, scale_intrinsics
 
 SCALES = 4
-WEIGHTS = {"supervised": 1.0, "relative": 1.0, "photometric": 0.1, "smoothness": 0.1, "mask": 0.2}
+WEIGHTS = {"supervised": 1.0, "relative": 1.0, "vs_fill": 1.0, "photometric": 0.1, "smoothness": 0.1, "mask": 0.2}
+FILL_RMSE_FLOOR_M = 0.02
 TERMS = tuple(WEIGHTS)
 
 
@@ -49,6 +58,22 @@ def relative_loss(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
         return pred.sum() * 0.0
     g = torch.where(valid, gt, torch.ones_like(gt))
     return ((pred - g).abs() / g)[valid].mean()
+
+
+def fill_ratio_loss(pred: torch.Tensor, gt: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch of RMSE(pred) / max(RMSE(fill of `sparse`), floor), each image's
+    RMSE over its own valid ground truth; images without any valid pixel are left out."""
+    valid = (torch.isfinite(gt) & (gt > 0)).to(pred.dtype)
+    g = torch.where(valid > 0, gt, torch.zeros_like(gt))
+    n = valid.sum((1, 2, 3))
+    keep = n > 0
+    if not bool(keep.any()):
+        return pred.sum() * 0.0
+    with torch.no_grad():
+        fill = pull_push(sparse)
+        fill_rmse = (((fill - g) ** 2 * valid).sum((1, 2, 3)) / n.clamp(min=1)).sqrt().clamp(min=FILL_RMSE_FLOOR_M)
+    rmse = (((pred - g) ** 2 * valid).sum((1, 2, 3)) / n.clamp(min=1) + 1e-12).sqrt()
+    return (rmse / fill_rmse)[keep].mean()
 
 
 def second_order_smoothness(depth: torch.Tensor) -> torch.Tensor:
@@ -154,6 +179,7 @@ def total_loss(
     terms = {
         "supervised": 0.5 * (supervised_loss(depth_prev, gt_prev) + supervised_loss(depth_cur, gt_cur)),
         "relative": 0.5 * (relative_loss(depth_prev, gt_prev) + relative_loss(depth_cur, gt_cur)),
+        "vs_fill": 0.5 * (fill_ratio_loss(depth_prev, gt_prev, pair.sparse_prev) + fill_ratio_loss(depth_cur, gt_cur, pair.sparse_cur)),
         "photometric": photometric_loss(pair, depth_prev, depth_cur, prev_from_cur, masks),
         "smoothness": smoothness_loss([depth_prev, depth_cur]),
         "mask": mask_regularisation(masks),

@@ -19,6 +19,22 @@ class DFineNet(nn.Module):
         self.depth_size = tuple(depth_size or default_depth)
         self.pose_size = tuple(pose_size or default_pose)
         self.input_scale = input_scale
+        self.frozen_batchnorm = False
+
+    def freeze_batchnorm(self) -> "DFineNet":
+        """Keeps every BatchNorm in inference mode, also under ``train()``: its running
+        statistics are used and never updated, its scale and shift still learn. Needed when
+        the weights come from an exported graph (``onnx_init``), whose BatchNorms were folded."""
+        self.frozen_batchnorm = True
+        return self.train(self.training)
+
+    def train(self, mode: bool = True) -> "DFineNet":
+        super().train(mode)
+        if self.frozen_batchnorm:
+            for m in self.modules():
+                if isinstance(m, nn.modules.batchnorm._BatchNorm):
+                    m.eval()
+        return self
 
     def depth(self, rgb01: torch.Tensor, sparse_m: torch.Tensor) -> torch.Tensor:
         """Dense depth (m) from RGB in 0..1 and sparse depth in metres — the contract's graph."""

@@ -24,6 +24,7 @@ from tqdm import tqdm
 from .data import PairSampler, TumSequence, load_sequence
 from .losses import TERMS
 from .model import DFineNet
+from .onnx_init import load_onnx_weights
 
 log = logging.getLogger("dfinenet_train")
 
@@ -103,6 +104,12 @@ def train(args: argparse.Namespace) -> dict:
         # fine-tuning: weights from another run, fresh optimiser and step count
         copied = init_weights(model, torch.load(args.init, map_location="cpu", weights_only=False)["model"])
         log.info("initialised from %s (%s)", args.init, copied)
+    if args.init_onnx:
+        # weights of an exported model; its BatchNorms were folded, so they stay frozen
+        # (onnx_init says why), also when this run is resumed
+        model.freeze_batchnorm()
+        if not (args.resume and ckpt_path.exists()):
+            log.info("initialised from %s (%s)", args.init_onnx, load_onnx_weights(model, args.init_onnx))
     if args.resume and ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         model.load_state_dict(ckpt["model"])
@@ -170,6 +177,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--checkpoint-every", type=int, default=100)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--init", default=None, help="start from this checkpoint's weights (fine-tuning)")
+    ap.add_argument("--init-onnx", default=None, help="start from an exported model folder (depth.onnx, pose.onnx); BatchNorm frozen")
     ap.add_argument("--quiet", action="store_true")
     return ap
 

@@ -73,3 +73,27 @@ def test_supervised_loss_ignores_missing_ground_truth():
 def test_mask_regularisation_prefers_ones():
     ones, halves = [torch.ones(1, 2, 4, 4)], [torch.full((1, 2, 4, 4), 0.5)]
     assert float(losses.mask_regularisation(ones)) < 1e-5 < float(losses.mask_regularisation(halves))
+
+
+def test_fill_ratio_is_one_for_the_fill_zero_for_the_truth_and_counts_every_image_alike(clean_sim_sequence):
+    from dfinenet_train.fill import pull_push
+    from dfinenet_train.sensors import paper
+
+    _, _, gt, _ = _pair(clean_sim_sequence)
+    rng = np.random.default_rng(3)
+    clean = torch.from_numpy(paper(gt[0, 0].numpy(), rng, noise=0.0))[None, None].float()
+    noisy = torch.from_numpy(paper(gt[0, 0].numpy(), rng, noise=0.5))[None, None].float()
+    sparse, gts = torch.cat([clean, noisy]), torch.cat([gt, gt])
+    fill = pull_push(sparse)
+    # 1 for the fill itself, unless its RMSE is under the floor (the clean image here can be)
+    fill_rmse = ((fill - gts) ** 2).mean((1, 2, 3)).sqrt()
+    expected = (fill_rmse / fill_rmse.clamp(min=losses.FILL_RMSE_FLOOR_M)).mean()
+    assert fill_rmse[1] > 0.1 and abs(float(losses.fill_ratio_loss(fill, gts, sparse)) - float(expected)) < 1e-4
+    assert float(losses.fill_ratio_loss(gts, gts, sparse)) < 1e-3
+    # the same absolute error costs far more on the accurate image than on the noisy one
+    worse = fill + 0.05
+    per_image = [float(losses.fill_ratio_loss(worse[i : i + 1], gts[i : i + 1], sparse[i : i + 1])) for i in range(2)]
+    assert per_image[0] > 1.5 and per_image[1] < 1.1, per_image
+    # an image without any valid ground truth is left out, not a NaN
+    empty = torch.cat([gt, torch.zeros_like(gt)])
+    assert torch.isfinite(losses.fill_ratio_loss(fill, empty, sparse))

@@ -108,8 +108,9 @@ pub enum ClientError {
         /// The frame waited for.
         seq: u64,
     },
-    /// No result for the frame arrived within the timeout (the frame may have been replaced
-    /// by a newer one: the latest frame wins, or the service is not running).
+    /// No result for the frame arrived within the timeout, and a service still publishes
+    /// results: the frame was most likely replaced by a newer one (the latest frame wins), or
+    /// the engine is slower than the timeout.
     #[error("no result for frame {seq} within {timeout:?}")]
     Timeout {
         /// The frame waited for.
@@ -117,6 +118,22 @@ pub enum ClientError {
         /// The timeout.
         timeout: Duration,
     },
+    /// No result within the timeout, and no service publishes results any more: it stopped or
+    /// died. Frames published now go nowhere; the client stays usable and is served again as
+    /// soon as a service of the same name runs.
+    #[error("no result for frame {seq}: the service stopped or died (no results publisher); it serves this client again once restarted")]
+    ServiceGone {
+        /// The frame waited for.
+        seq: u64,
+    },
+}
+
+/// A timeout becomes [`ClientError::ServiceGone`] when no service publishes results any more.
+pub(crate) fn gone_or(e: ClientError, services: &Services) -> ClientError {
+    match e {
+        ClientError::Timeout { seq, .. } if !services.results_publisher_alive() => ClientError::ServiceGone { seq },
+        e => e,
+    }
 }
 
 pub(crate) fn transport<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> ClientError {
@@ -371,10 +388,12 @@ impl Client {
     /// clients are skipped. The result stays in shared memory until the [`ResultSample`] drops.
     ///
     /// # Errors
-    /// [`ClientError::Timeout`] (the frame was superseded by a newer one, or the service is
-    /// not running); [`ClientError::Transport`].
+    /// [`ClientError::Timeout`] (the frame was superseded by a newer one);
+    /// [`ClientError::ServiceGone`] (no service runs: it stopped or died);
+    /// [`ClientError::Interrupted`]; [`ClientError::Transport`].
     pub fn wait_result(&mut self, seq: u64, timeout: Duration) -> Result<ResultSample, ClientError> {
         let me = self.client_id;
-        self.results.wait_for(|h| h.client_id == me && h.frame_seq == seq, timeout, seq)
+        let got = self.results.wait_for(|h| h.client_id == me && h.frame_seq == seq, timeout, seq);
+        got.map_err(|e| gone_or(e, &self._services))
     }
 }

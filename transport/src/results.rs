@@ -9,7 +9,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 
-use crate::client::{transport, ClientError};
+use crate::client::{gone_or, transport, ClientError};
 use crate::clock::monotonic_us;
 use crate::protocol::dfn_shm_result_header;
 use crate::services::{node, port_error, Ipc, Services, EVENT_SUBSCRIBER_JOINED, RESULT_BUFFER};
@@ -98,9 +98,11 @@ impl Observer {
     /// within `timeout`.
     ///
     /// # Errors
-    /// [`ClientError::Timeout`] (`seq` 0 in it), [`ClientError::Interrupted`], [`ClientError::Transport`].
+    /// [`ClientError::Timeout`] (`seq` 0 in it), [`ClientError::ServiceGone`] (no service
+    /// runs), [`ClientError::Interrupted`], [`ClientError::Transport`].
     pub fn wait_next(&mut self, timeout: Duration) -> Result<ResultSample, ClientError> {
-        self.results.wait_for(|_| true, timeout, 0)
+        let got = self.results.wait_for(|_| true, timeout, 0);
+        got.map_err(|e| gone_or(e, &self._services))
     }
 }
 

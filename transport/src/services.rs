@@ -84,6 +84,22 @@ pub fn port_error<'a, E: core::fmt::Debug>(
     move |e| ServiceError { what, name: service.to_string(), detail: format!("{e:?}") }
 }
 
+/// Removes the stale resources (ports, monitor files) of every node whose process died;
+/// failures are logged, not returned: another process may be cleaning up the same node.
+pub fn remove_dead_nodes() {
+    let listed = Node::<Ipc>::list(&Config::default(), |state| {
+        if let NodeState::Dead(view) = state {
+            if let Err(e) = view.try_remove_stale_resources() {
+                log::info!("dfinenet transport: stale resources of a dead node not removed ({e:?})");
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = listed {
+        log::warn!("dfinenet transport: could not list the nodes to find dead ones ({e:?})");
+    }
+}
+
 /// The four services, as one end holds them.
 #[derive(Debug)]
 pub struct Services {
@@ -98,6 +114,16 @@ pub struct Services {
 }
 
 impl Services {
+    /// Whether a service publishes results on these services now. A service killed with
+    /// SIGKILL leaves its publisher registered until some process removes the stale resources
+    /// of dead nodes, which this does first (iceoryx2 tells a dead node by its released
+    /// monitor lock). Walks the node list and allocates: for the path after a timeout, never
+    /// for the frame path.
+    pub fn results_publisher_alive(&self) -> bool {
+        remove_dead_nodes();
+        self.results.dynamic_config().number_of_publishers() > 0
+    }
+
     /// Creates the services, or opens them when they exist (a client or a dead service's
     /// peers still hold them) — what `dfinenet-service` does at start-up.
     ///

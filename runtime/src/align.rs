@@ -1,0 +1,473 @@
+//! Direct image alignment (docs/design.md §3, "Pose refinement"): the previous frame, with
+//! the dense depth the engine computed for it, is warped onto the current image and the
+//! relative pose is refined by Gauss–Newton on the photometric error, coarse to fine, as
+//! dense visual odometry does (DVO, Kerl et al. 2013).
+//!
+//! - **Inverse compositional**: the Jacobian of every reference pixel (previous image) is
+//!   computed once per level; each iteration only warps, samples and accumulates the 6×6
+//!   normal equations. Huber weights on the residual; a fixed number of iterations per level
+//!   (early exit only on a negligible step), so the cost per frame is bounded.
+//! - **Start**: the candidate with the lowest photometric cost on the coarsest level among the
+//!   pose graph's estimate, the constant-velocity prior (the last motion again) and no motion.
+//! - **Answer**: the refined pose, unless it warps too few pixels or ends with a higher cost
+//!   than its start on the finest level; then the start is kept. Either way a quality figure
+//!   (cost, inlier share, warped share, iterations) comes with it.
+//!
+//! Everything runs at the pose graph's input resolution and two halvings of it, on the grey
+//! of the images the pose graph already got. Every buffer is made once at engine build; a
+//! frame allocates nothing.
+
+use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+
+use crate::frame::Intrinsics;
+
+/// Pyramid levels: the pose input resolution and two halvings (160×120 → 80×60 → 40×30).
+pub const LEVELS: usize = 3;
+/// Gauss–Newton iterations per level, coarsest first.
+pub const ITERATIONS: [u32; LEVELS] = [10, 6, 4];
+/// Huber threshold on the residual, in normalised intensity ((x/255 − 0.5)/0.5, so 2 units
+/// span black to white): about 10 grey levels.
+pub const HUBER: f32 = 0.08;
+/// Reference pixels with a smaller intensity gradient (per pixel) carry no information on
+/// the motion and are skipped.
+const MIN_GRADIENT: f32 = 0.01;
+/// Points closer than this (m) after the warp are not projected.
+const MIN_DEPTH_M: f32 = 0.05;
+/// The refined pose is kept only if at least this share of the reference pixels warps
+/// inside the current image.
+pub const MIN_WARPED_SHARE: f32 = 0.3;
+/// A Gauss–Newton step smaller than this (translation m + rotation rad) ends a level early.
+const NEGLIGIBLE_STEP: f64 = 1e-6;
+
+/// Which estimate the refinement started from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u8)]
+pub enum AlignStart {
+    /// Not run (no previous frame, refinement off).
+    #[default]
+    None = 0,
+    /// The pose graph's estimate.
+    Network = 1,
+    /// The constant-velocity prior: the previous frame's motion again.
+    ConstantVelocity = 2,
+    /// No motion.
+    Identity = 3,
+}
+
+/// How the refinement of one frame went.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AlignQuality {
+    /// Which candidate it started from.
+    pub start: AlignStart,
+    /// Whether the refined pose was kept (else the start is the answer).
+    pub refined: bool,
+    /// Gauss–Newton iterations run, all levels.
+    pub iterations: u32,
+    /// Mean Huber cost per warped pixel on the finest level at the answer.
+    pub cost: f32,
+    /// Share of warped pixels whose residual is within the Huber threshold.
+    pub inlier_share: f32,
+    /// Share of reference pixels that warped inside the current image.
+    pub warped_share: f32,
+}
+
+/// One level's images, depth and the reference pixels' precomputed terms.
+#[derive(Debug)]
+struct Level {
+    width: usize,
+    height: usize,
+    current: Vec<f32>,
+    previous: Vec<f32>,
+    /// Depth of the previous frame (m, 0 = none) and of the current one, for the next frame.
+    previous_depth: Vec<f32>,
+    current_depth: Vec<f32>,
+    /// Reference pixels: point in the previous camera (m), intensity, Jacobian row.
+    points: Vec<[f32; 3]>,
+    intensity: Vec<f32>,
+    jacobian: Vec<[f32; 6]>,
+    used: usize,
+}
+
+impl Level {
+    fn new(width: usize, height: usize) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            current: vec![0.0; n],
+            previous: vec![0.0; n],
+            previous_depth: vec![0.0; n],
+            current_depth: vec![0.0; n],
+            points: vec![[0.0; 3]; n],
+            intensity: vec![0.0; n],
+            jacobian: vec![[0.0; 6]; n],
+            used: 0,
+        }
+    }
+}
+
+/// Per-iteration sums.
+#[derive(Debug, Default)]
+struct Normal {
+    h: Matrix6<f64>,
+    g: Vector6<f64>,
+    cost: f64,
+    warped: usize,
+    inliers: usize,
+}
+
+/// The aligner: pyramids of the previous and current frame, fixed size.
+#[derive(Debug)]
+pub struct DirectAligner {
+    levels: Vec<Level>,
+    has_previous: bool,
+}
+
+impl DirectAligner {
+    /// Buffers for images of `width`×`height` (the pose graph's input) and its halvings.
+    pub fn new(width: usize, height: usize) -> Self {
+        let levels = (0..LEVELS).map(|l| Level::new((width >> l).max(1), (height >> l).max(1))).collect();
+        Self { levels, has_previous: false }
+    }
+
+    /// Forgets the previous frame.
+    pub fn forget_previous(&mut self) {
+        self.has_previous = false;
+    }
+
+    /// Whether a previous frame (image and depth) is held.
+    pub fn has_previous(&self) -> bool {
+        self.has_previous
+    }
+
+    /// The current frame's grey pyramid from its normalised CHW RGB at the finest level's size.
+    pub fn set_current_image(&mut self, chw: &[f32]) {
+        let Some((first, rest)) = self.levels.split_first_mut() else { return };
+        let n = first.width * first.height;
+        let (r, gb) = chw.split_at(n.min(chw.len()));
+        let (g, b) = gb.split_at(n.min(gb.len()));
+        for (((dst, r), g), b) in first.current.iter_mut().zip(r).zip(g).zip(b) {
+            *dst = (r + g + b) * (1.0 / 3.0);
+        }
+        let mut finer = &first.current;
+        let mut finer_w = first.width;
+        for level in rest {
+            halve(finer, finer_w, &mut level.current, level.width, level.height);
+            finer = &level.current;
+            finer_w = level.width;
+        }
+    }
+
+    /// The current frame's depth (m, at `width`×`height`, any size), kept for the next frame.
+    pub fn set_current_depth(&mut self, depth: &[f32], width: usize, height: usize) {
+        let Some((first, rest)) = self.levels.split_first_mut() else { return };
+        crate::preprocess::resample_plane(depth, width, height, &mut first.current_depth, first.width, first.height);
+        let mut finer = &first.current_depth;
+        let mut finer_w = first.width;
+        for level in rest {
+            halve(finer, finer_w, &mut level.current_depth, level.width, level.height);
+            finer = &level.current_depth;
+            finer_w = level.width;
+        }
+    }
+
+    /// The current frame becomes the previous one (after [`Self::set_current_image`] and
+    /// [`Self::set_current_depth`]).
+    pub fn commit(&mut self) {
+        for level in &mut self.levels {
+            std::mem::swap(&mut level.current, &mut level.previous);
+            std::mem::swap(&mut level.current_depth, &mut level.previous_depth);
+        }
+        self.has_previous = true;
+    }
+
+    /// Refines `T_prev←cur`, starting from the candidate of lowest coarse cost, with
+    /// `k` the intrinsics at the finest level. Needs a previous frame and the current image.
+    pub fn align(
+        &mut self,
+        k: &Intrinsics,
+        network: &Isometry3<f64>,
+        constant_velocity: &Isometry3<f64>,
+    ) -> (Isometry3<f64>, AlignQuality) {
+        let mut quality = AlignQuality::default();
+        if !self.has_previous {
+            return (*network, quality);
+        }
+        for (l, level) in self.levels.iter_mut().enumerate() {
+            prepare_reference(level, &level_intrinsics(k, l));
+        }
+        let candidates = [
+            (AlignStart::Network, *network),
+            (AlignStart::ConstantVelocity, *constant_velocity),
+            (AlignStart::Identity, Isometry3::identity()),
+        ];
+        let coarsest = LEVELS - 1;
+        let mut best = (AlignStart::Network, network.inverse(), f64::INFINITY);
+        if let Some(level) = self.levels.get(coarsest) {
+            let kc = level_intrinsics(k, coarsest);
+            for (start, prev_from_cur) in candidates {
+                let cur_from_prev = prev_from_cur.inverse();
+                let n = accumulate(level, &kc, &cur_from_prev, false);
+                let cost = if n.warped * 4 >= level.used.max(1) { n.cost / n.warped as f64 } else { f64::INFINITY };
+                if cost < best.2 {
+                    best = (start, cur_from_prev, cost);
+                }
+            }
+        }
+        quality.start = best.0;
+        let start = best.1;
+        let mut cur_from_prev = start;
+        for l in (0..LEVELS).rev() {
+            let (Some(level), Some(&iterations)) = (self.levels.get(l), ITERATIONS.get(l)) else { continue };
+            let kl = level_intrinsics(k, l);
+            for _ in 0..iterations {
+                let n = accumulate(level, &kl, &cur_from_prev, true);
+                quality.iterations += 1;
+                let Some(step) = n.h.cholesky().map(|c| c.solve(&n.g)) else { break };
+                if !step.iter().all(|v| v.is_finite()) {
+                    break;
+                }
+                // inverse compositional update: T ← T · exp(Δ)⁻¹
+                cur_from_prev *= exp_se3(&step).inverse();
+                if step.norm() < NEGLIGIBLE_STEP {
+                    break;
+                }
+            }
+        }
+        let Some(finest) = self.levels.first() else { return (*network, quality) };
+        let kf = level_intrinsics(k, 0);
+        let at_start = accumulate(finest, &kf, &start, false);
+        let refined = accumulate(finest, &kf, &cur_from_prev, false);
+        let used = finest.used.max(1) as f32;
+        let mean = |n: &Normal| if n.warped > 0 { n.cost / n.warped as f64 } else { f64::INFINITY };
+        let keep = refined.warped as f32 >= MIN_WARPED_SHARE * used && mean(&refined) <= mean(&at_start);
+        let (answer, stats) = if keep { (cur_from_prev, &refined) } else { (start, &at_start) };
+        quality.refined = keep;
+        quality.cost = mean(stats) as f32;
+        quality.inlier_share = if stats.warped > 0 { stats.inliers as f32 / stats.warped as f32 } else { 0.0 };
+        quality.warped_share = stats.warped as f32 / used;
+        (answer.inverse(), quality)
+    }
+}
+
+/// Intrinsics at pyramid level `l` (2×2 means: pixel centres move by half a pixel).
+fn level_intrinsics(k: &Intrinsics, l: usize) -> [f32; 4] {
+    let s = 1.0 / f64::from(1u32 << l);
+    [(k.fx_px * s) as f32, (k.fy_px * s) as f32, ((k.cx_px + 0.5) * s - 0.5) as f32, ((k.cy_px + 0.5) * s - 0.5) as f32]
+}
+
+/// 2×2 mean of `src` (width `src_w`) into `dst`; for depth, zeros (no depth) are left out.
+fn halve(src: &[f32], src_w: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
+    for (y, row) in dst.chunks_exact_mut(dst_w).take(dst_h).enumerate() {
+        let top = src.get(2 * y * src_w..).unwrap_or(&[]);
+        let bottom = src.get((2 * y + 1) * src_w..).unwrap_or(&[]);
+        for (x, out) in row.iter_mut().enumerate() {
+            let taps = [top.get(2 * x), top.get(2 * x + 1), bottom.get(2 * x), bottom.get(2 * x + 1)];
+            let (mut sum, mut n) = (0.0f32, 0u32);
+            for v in taps.into_iter().flatten() {
+                if *v != 0.0 {
+                    sum += v;
+                    n += 1;
+                }
+            }
+            *out = if n > 0 { sum / n as f32 } else { 0.0 };
+        }
+    }
+}
+
+/// Reference points, intensities and Jacobians of the previous image at one level.
+fn prepare_reference(level: &mut Level, k: &[f32; 4]) {
+    let [fx, fy, cx, cy] = *k;
+    let (w, h) = (level.width, level.height);
+    let mut used = 0;
+    let mut slots = level.points.iter_mut().zip(level.intensity.iter_mut()).zip(level.jacobian.iter_mut());
+    for y in 1..h.saturating_sub(1) {
+        for x in 1..w.saturating_sub(1) {
+            let at = |dx: isize, dy: isize| -> f32 {
+                let i = (y as isize + dy) as usize * w + (x as isize + dx) as usize;
+                level.previous.get(i).copied().unwrap_or(0.0)
+            };
+            let z = level.previous_depth.get(y * w + x).copied().unwrap_or(0.0);
+            if !(z > MIN_DEPTH_M) || !z.is_finite() {
+                continue;
+            }
+            let gx = 0.5 * (at(1, 0) - at(-1, 0));
+            let gy = 0.5 * (at(0, 1) - at(0, -1));
+            if gx.abs() + gy.abs() < MIN_GRADIENT {
+                continue;
+            }
+            let Some(((point, intensity), jac)) = slots.next() else { return };
+            let p = [(x as f32 - cx) / fx * z, (y as f32 - cy) / fy * z, z];
+            // ∂I/∂(translation) = ∇I · ∂π/∂X; ∂I/∂(rotation) = X × that (for X' = X + ω × X + v)
+            let a = gx * fx / z;
+            let b = gy * fy / z;
+            let c = -(a * p[0] + b * p[1]) / z;
+            *point = p;
+            *intensity = at(0, 0);
+            *jac = [a, b, c, p[1] * c - p[2] * b, p[2] * a - p[0] * c, p[0] * b - p[1] * a];
+            used += 1;
+        }
+    }
+    level.used = used;
+}
+
+/// Bilinear sample of `img` (w×h) at (u, v); None outside.
+fn bilinear(img: &[f32], w: usize, h: usize, u: f32, v: f32) -> Option<f32> {
+    if !(u >= 0.0 && v >= 0.0 && u < (w - 1) as f32 && v < (h - 1) as f32) {
+        return None;
+    }
+    let (x0, y0) = (u as usize, v as usize);
+    let (fx, fy) = (u - x0 as f32, v - y0 as f32);
+    let i = y0 * w + x0;
+    let (a, b) = (img.get(i)?, img.get(i + 1)?);
+    let (c, d) = (img.get(i + w)?, img.get(i + w + 1)?);
+    Some((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy)
+}
+
+/// Warps every reference pixel with `cur_from_prev`; sums the Huber cost and, when
+/// `normal`, the weighted normal equations.
+fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, normal: bool) -> Normal {
+    let [fx, fy, cx, cy] = *k;
+    let m = cur_from_prev.rotation.to_rotation_matrix().matrix().map(|v| v as f32);
+    let t = cur_from_prev.translation.vector.map(|v| v as f32);
+    let mut out = Normal::default();
+    let refs = level.points.iter().zip(&level.intensity).zip(&level.jacobian).take(level.used);
+    for ((p, i_prev), jac) in refs {
+        let x = m.m11 * p[0] + m.m12 * p[1] + m.m13 * p[2] + t.x;
+        let y = m.m21 * p[0] + m.m22 * p[1] + m.m23 * p[2] + t.y;
+        let z = m.m31 * p[0] + m.m32 * p[1] + m.m33 * p[2] + t.z;
+        if z < MIN_DEPTH_M {
+            continue;
+        }
+        let Some(i_cur) = bilinear(&level.current, level.width, level.height, fx * x / z + cx, fy * y / z + cy) else {
+            continue;
+        };
+        let res = i_cur - i_prev;
+        let abs = res.abs();
+        out.warped += 1;
+        let weight = if abs <= HUBER {
+            out.inliers += 1;
+            out.cost += f64::from(0.5 * res * res);
+            1.0
+        } else {
+            out.cost += f64::from(HUBER * (abs - 0.5 * HUBER));
+            HUBER / abs
+        };
+        if normal {
+            let j = Vector6::from_iterator(jac.iter().map(|v| f64::from(*v)));
+            let wr = f64::from(weight);
+            out.h.syger(wr, &j, &j, 1.0);
+            out.g.axpy(wr * f64::from(res), &j, 1.0);
+        }
+    }
+    if normal {
+        out.h.fill_upper_triangle_with_lower_triangle();
+    }
+    out
+}
+
+/// The first-order exponential of a motion [v, ω]: rotation by ω, then translation by v
+/// (its derivative at zero is the one the Jacobians use).
+fn exp_se3(step: &Vector6<f64>) -> Isometry3<f64> {
+    let v: Vector3<f64> = step.fixed_rows::<3>(0).into_owned();
+    let w: Vector3<f64> = step.fixed_rows::<3>(3).into_owned();
+    Isometry3::from_parts(Translation3::from(v), UnitQuaternion::from_scaled_axis(w))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::rotation_xyz;
+
+    const W: usize = 160;
+    const H: usize = 120;
+    const K: Intrinsics = Intrinsics { fx_px: 130.0, fy_px: 130.0, cx_px: 79.5, cy_px: 59.5 };
+    const PLANE_Z_M: f64 = 2.0;
+
+    fn texture(x: f64, y: f64) -> f32 {
+        (0.4 * (7.0 * x).sin() + 0.3 * (9.0 * y + 1.0).cos() + 0.2 * (13.0 * (x + y)).sin()) as f32
+    }
+
+    /// A textured plane Z = 2 m in the first camera, seen from a camera at `prev_from_cur`
+    /// (identity: the first camera), as normalised CHW grey-in-RGB.
+    fn render(prev_from_cur: &Isometry3<f64>) -> Vec<f32> {
+        let mut grey = vec![0.0f32; W * H];
+        let centre = prev_from_cur.translation.vector;
+        for y in 0..H {
+            for x in 0..W {
+                let ray = Vector3::new((x as f64 - K.cx_px) / K.fx_px, (y as f64 - K.cy_px) / K.fy_px, 1.0);
+                let d = prev_from_cur.rotation * ray;
+                let s = (PLANE_Z_M - centre.z) / d.z;
+                let p = centre + d * s;
+                grey[y * W + x] = texture(p.x, p.y);
+            }
+        }
+        grey.iter().chain(&grey).chain(&grey).copied().collect()
+    }
+
+    fn aligner_with_previous(previous: &[f32], depth_m: f32) -> DirectAligner {
+        let mut a = DirectAligner::new(W, H);
+        a.set_current_image(previous);
+        a.set_current_depth(&vec![depth_m; W * H], W, H);
+        a.commit();
+        a
+    }
+
+    fn errors(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
+        let d = a.inverse() * b;
+        (d.translation.vector.norm(), d.rotation.angle().to_degrees())
+    }
+
+    #[test]
+    fn recovers_a_known_motion_from_no_motion() {
+        let truth = Isometry3::from_parts(Translation3::new(0.03, -0.02, 0.04), rotation_xyz(0.01, -0.015, 0.02));
+        let mut a = aligner_with_previous(&render(&Isometry3::identity()), PLANE_Z_M as f32);
+        a.set_current_image(&render(&truth));
+        let (got, q) = a.align(&K, &Isometry3::identity(), &Isometry3::identity());
+        let (t_err, r_err) = errors(&got, &truth);
+        assert!(q.refined, "{q:?}");
+        assert!(t_err < 0.003 && r_err < 0.1, "error {:.1} mm {:.3}°, {q:?}", t_err * 1e3, r_err);
+        assert!(q.inlier_share > 0.9 && q.warped_share > 0.8, "{q:?}");
+    }
+
+    #[test]
+    fn starts_from_the_candidate_that_fits_best() {
+        let truth = Isometry3::from_parts(Translation3::new(0.05, 0.0, 0.0), rotation_xyz(0.0, 0.02, 0.0));
+        let mut a = aligner_with_previous(&render(&Isometry3::identity()), PLANE_Z_M as f32);
+        a.set_current_image(&render(&truth));
+        let far_off = Isometry3::from_parts(Translation3::new(-0.3, 0.2, 0.0), rotation_xyz(0.1, 0.0, 0.0));
+        let (got, q) = a.align(&K, &far_off, &truth);
+        assert_eq!(q.start, AlignStart::ConstantVelocity);
+        assert!(errors(&got, &truth).0 < 0.003, "{q:?}");
+    }
+
+    #[test]
+    fn a_textureless_frame_keeps_the_start_and_stays_finite() {
+        let flat = vec![0.0f32; 3 * W * H];
+        let network = Isometry3::from_parts(Translation3::new(0.01, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.01));
+        let mut a = aligner_with_previous(&flat, PLANE_Z_M as f32);
+        a.set_current_image(&flat);
+        let (got, q) = a.align(&K, &network, &Isometry3::identity());
+        assert!(!q.refined && got.translation.vector.iter().all(|v| v.is_finite()), "{q:?}");
+        assert!(errors(&got, &network).0 < 1e-9 || errors(&got, &Isometry3::identity()).0 < 1e-9);
+    }
+
+    #[test]
+    fn no_depth_for_the_previous_frame_keeps_the_start() {
+        let network = Isometry3::from_parts(Translation3::new(0.02, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.0));
+        let mut a = aligner_with_previous(&render(&Isometry3::identity()), 0.0);
+        a.set_current_image(&render(&network));
+        let (got, q) = a.align(&K, &network, &Isometry3::identity());
+        assert!(!q.refined, "{q:?}");
+        assert!(errors(&got, &network).0 < 1e-9, "{q:?}");
+    }
+
+    #[test]
+    fn without_a_previous_frame_it_returns_the_network_estimate() {
+        let mut a = DirectAligner::new(W, H);
+        a.set_current_image(&render(&Isometry3::identity()));
+        let network = Isometry3::from_parts(Translation3::new(0.02, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.0));
+        let (got, q) = a.align(&K, &network, &Isometry3::identity());
+        assert_eq!((got, q.start), (network, AlignStart::None));
+    }
+}

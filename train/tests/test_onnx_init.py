@@ -1,0 +1,56 @@
+"""The shipped graphs' weights go back into PyTorch exactly: a model initialised from
+models/dfinenet-rt (``onnx_init``) reproduces the shipped reference outputs, in inference mode
+and in training mode with frozen BatchNorm (how ``train --init-onnx`` runs it)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from conftest import REPO
+from dfinenet_train.model import DFineNet
+from dfinenet_train.onnx_init import load_onnx_weights
+
+SHIPPED = REPO / "models" / "dfinenet-rt"
+
+
+def _reference():
+    m = json.loads((SHIPPED / "reference" / "manifest.json").read_text())
+    h, w = m["height"], m["width"]
+    frames = []
+    for f in m["frames"]:
+        rgb = np.fromfile(SHIPPED / "reference" / f["rgb"], np.uint8).reshape(h, w, 3).transpose(2, 0, 1)[None]
+        sparse = np.fromfile(SHIPPED / "reference" / f["depth_u16"], "<u2").reshape(1, 1, h, w) / m["depth_scale"]
+        expected = np.fromfile(SHIPPED / "reference" / f["expected_depth_m"], "<f4").reshape(1, 1, h, w)
+        frames.append((torch.from_numpy(rgb / 255.0).float(), torch.from_numpy(sparse).float(), torch.from_numpy(expected)))
+    return m, frames
+
+
+@pytest.mark.parametrize("mode", ["eval", "train_frozen_batchnorm"])
+def test_model_from_shipped_onnx_reproduces_the_reference(mode):
+    m, frames = _reference()
+    model = DFineNet("realtime")
+    summary = load_onnx_weights(model, SHIPPED)
+    assert "depth.onnx" in summary and "pose.onnx" in summary
+    if mode == "eval":
+        model.eval()
+    else:
+        model.freeze_batchnorm().train()
+        assert not any(b.training for b in model.modules() if isinstance(b, torch.nn.BatchNorm2d))
+    with torch.no_grad():
+        for rgb, sparse, expected in frames:
+            assert (model.depth(rgb, sparse) - expected).abs().max() < 1e-4
+        norm = [(rgb - 0.5) / 0.5 for rgb, _, _ in frames]
+        ph, pw = model.pose_size
+        pose_in = F.interpolate(torch.cat([norm[1], norm[0]], 1), size=(ph, pw), mode="area")
+        model.pose_net.export_pose_only = True
+        pose = model.pose_net(pose_in)[0]
+    assert (pose - torch.tensor(m["expected_pose_frame1"])).abs().max() < 1e-4
+
+
+def test_a_graph_of_another_shape_is_refused(tmp_path):
+    model = DFineNet("paper")
+    with pytest.raises((ValueError, AttributeError)):
+        load_onnx_weights(model, SHIPPED)
