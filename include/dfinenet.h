@@ -43,7 +43,7 @@
 /**
  * Version of the C ABI (structs and function signatures). Bumped on any incompatible change.
  */
-#define DFN_ABI_VERSION 2
+#define DFN_ABI_VERSION 3
 
 /**
  * Bytes `dfn_engine_last_error` may need, terminating NUL included.
@@ -63,7 +63,7 @@
 /**
  * Version of the shared-memory layout (`dfn_shm_frame_header`, `dfn_shm_result_header`).
  */
-#define DFN_SHM_PROTOCOL_VERSION 1
+#define DFN_SHM_PROTOCOL_VERSION 2
 
 /**
  * `dfn_shm_frame_header.rgb_format`: interleaved 8-bit R, G, B.
@@ -79,6 +79,26 @@
  * Bytes of `dfn_shm_result_header.error` (NUL-terminated).
  */
 #define DFN_SHM_ERROR_LEN 256
+
+/**
+ * `dfn_pose_refine.start`: the refinement did not run (no previous frame, or switched off).
+ */
+#define DFN_REFINE_START_NONE 0
+
+/**
+ * `dfn_pose_refine.start`: it started from the pose graph's estimate.
+ */
+#define DFN_REFINE_START_NETWORK 1
+
+/**
+ * `dfn_pose_refine.start`: it started from the constant-velocity prior (the last motion again).
+ */
+#define DFN_REFINE_START_CONSTANT_VELOCITY 2
+
+/**
+ * `dfn_pose_refine.start`: it started from no motion.
+ */
+#define DFN_REFINE_START_IDENTITY 3
 
 /**
  * No previous frame (first frame, after reset or drop): relative pose is identity.
@@ -280,14 +300,48 @@ typedef struct dfn_timings {
    */
   uint32_t pose_graph_us;
   /**
-   * Depth copy/resampling and pose chaining.
+   * Depth copy/resampling, pose refinement and chaining.
    */
   uint32_t postprocess_us;
+  /**
+   * Of `postprocess_us`: the pose refinement (0 when it did not run).
+   */
+  uint32_t pose_refine_us;
   /**
    * The whole call.
    */
   uint32_t total_us;
 } dfn_timings;
+
+/**
+ * How the pose refinement (direct alignment of the previous frame onto this one) went.
+ */
+typedef struct dfn_pose_refine {
+  /**
+   * `DFN_REFINE_START_*`: the estimate it started from (`DFN_REFINE_START_NONE`: not run).
+   */
+  uint32_t start;
+  /**
+   * 1: the refined pose is the answer; 0: the start is (the refinement did not improve it).
+   */
+  uint32_t refined;
+  /**
+   * Gauss–Newton iterations, all pyramid levels.
+   */
+  uint32_t iterations;
+  /**
+   * Mean Huber cost per warped pixel at the answer (normalised intensity).
+   */
+  float cost;
+  /**
+   * Share of warped pixels within the Huber threshold.
+   */
+  float inlier_share;
+  /**
+   * Share of the previous frame's pixels that warped into this image.
+   */
+  float warped_share;
+} dfn_pose_refine;
 
 /**
  * What `dfn_engine_process` returns besides depth (and what a result sample carries).
@@ -338,9 +392,9 @@ typedef struct dfn_frame_result {
    */
   struct dfn_timings timings;
   /**
-   * Zero; makes the padding explicit so that every byte of the struct is defined.
+   * The pose refinement's outcome.
    */
-  uint32_t reserved;
+  struct dfn_pose_refine pose_refine;
 } dfn_frame_result;
 
 /**

@@ -2,12 +2,13 @@
 
 use std::ffi::c_char;
 
+use dfinenet_runtime::align::{AlignQuality, AlignStart};
 use dfinenet_runtime::nalgebra::Isometry3;
 use dfinenet_runtime::pose::{quaternion_xyzw, to_row_major};
 use dfinenet_runtime::{FrameResult, StageTimings};
 
 /// Version of the C ABI (structs and function signatures). Bumped on any incompatible change.
-pub const DFN_ABI_VERSION: u32 = 2;
+pub const DFN_ABI_VERSION: u32 = 3;
 /// Bytes `dfn_engine_last_error` may need, terminating NUL included.
 pub const DFN_ERROR_MAX_LEN: usize = 512;
 
@@ -16,7 +17,7 @@ pub const DFN_DEPTH_U16: u32 = 1;
 /// Depth samples are `float` metres; 0, NaN, ±inf and negative values are missing.
 pub const DFN_DEPTH_F32: u32 = 2;
 /// Version of the shared-memory layout (`dfn_shm_frame_header`, `dfn_shm_result_header`).
-pub const DFN_SHM_PROTOCOL_VERSION: u32 = 1;
+pub const DFN_SHM_PROTOCOL_VERSION: u32 = 2;
 /// `dfn_shm_frame_header.rgb_format`: interleaved 8-bit R, G, B.
 pub const DFN_RGB8: u32 = 1;
 /// Alignment of a frame payload and of the depth plane inside it, bytes.
@@ -32,6 +33,21 @@ const _: () = {
     assert!(DFN_SHM_PROTOCOL_VERSION == shm::DFN_SHM_PROTOCOL_VERSION && DFN_RGB8 == shm::DFN_RGB8);
     assert!(DFN_SHM_PAYLOAD_ALIGNMENT == shm::DFN_SHM_PAYLOAD_ALIGNMENT);
     assert!(DFN_SHM_ERROR_LEN == shm::DFN_SHM_ERROR_LEN);
+};
+
+/// `dfn_pose_refine.start`: the refinement did not run (no previous frame, or switched off).
+pub const DFN_REFINE_START_NONE: u32 = 0;
+/// `dfn_pose_refine.start`: it started from the pose graph's estimate.
+pub const DFN_REFINE_START_NETWORK: u32 = 1;
+/// `dfn_pose_refine.start`: it started from the constant-velocity prior (the last motion again).
+pub const DFN_REFINE_START_CONSTANT_VELOCITY: u32 = 2;
+/// `dfn_pose_refine.start`: it started from no motion.
+pub const DFN_REFINE_START_IDENTITY: u32 = 3;
+
+const _: () = {
+    assert!(DFN_REFINE_START_NONE == AlignStart::None as u32 && DFN_REFINE_START_NETWORK == AlignStart::Network as u32);
+    assert!(DFN_REFINE_START_CONSTANT_VELOCITY == AlignStart::ConstantVelocity as u32);
+    assert!(DFN_REFINE_START_IDENTITY == AlignStart::Identity as u32);
 };
 
 /// No previous frame (first frame, after reset or drop): relative pose is identity.
@@ -167,7 +183,7 @@ pub struct dfn_depth_out {
 
 // The result structs are shared with the shared-memory protocol (a result sample carries a
 // dfn_frame_result), so they are defined once, in dfinenet-transport, and re-exported here.
-pub use dfinenet_transport::protocol::{dfn_frame_result, dfn_pose, dfn_timings};
+pub use dfinenet_transport::protocol::{dfn_frame_result, dfn_pose, dfn_pose_refine, dfn_timings};
 
 /// `T` in the C ABI's three forms.
 pub fn c_pose(p: &Isometry3<f64>) -> dfn_pose {
@@ -186,7 +202,20 @@ pub fn c_timings(t: &StageTimings) -> dfn_timings {
         depth_graph_us: micros(t.depth_graph),
         pose_graph_us: micros(t.pose_graph),
         postprocess_us: micros(t.postprocess),
+        pose_refine_us: micros(t.pose_refine),
         total_us: micros(t.total),
+    }
+}
+
+/// The pose refinement's outcome as the C ABI carries it.
+pub fn c_pose_refine(q: &AlignQuality) -> dfn_pose_refine {
+    dfn_pose_refine {
+        start: q.start as u32,
+        refined: u32::from(q.refined),
+        iterations: q.iterations,
+        cost: q.cost,
+        inlier_share: q.inlier_share,
+        warped_share: q.warped_share,
     }
 }
 
@@ -203,7 +232,7 @@ pub fn c_frame_result(r: &FrameResult) -> dfn_frame_result {
         rejected_depth_px: r.rejected_depth_px,
         model_valid_depth_px: r.model_valid_depth_px,
         timings: c_timings(&r.timings),
-        reserved: 0,
+        pose_refine: c_pose_refine(&r.pose_refine),
     }
 }
 
@@ -214,5 +243,5 @@ const _: () = {
     assert!(std::mem::size_of::<dfn_frame>() == 104);
     assert!(std::mem::size_of::<dfn_depth_out>() == 32);
     assert!(std::mem::size_of::<dfn_pose>() == 184);
-    assert!(std::mem::size_of::<dfn_frame_result>() == 448);
+    assert!(std::mem::size_of::<dfn_frame_result>() == 472);
 };

@@ -53,7 +53,7 @@ fn malformed_frames_get_error_results_and_the_next_good_frame_is_served() {
     };
     let bad: [(&str, i32, Edit); 7] = [
         ("unknown depth format", DFN_STATUS_PROTOCOL, &|h| h.depth_format = 77),
-        ("protocol version", DFN_STATUS_PROTOCOL, &|h| h.protocol_version = 2),
+        ("protocol version", DFN_STATUS_PROTOCOL, &|h| h.protocol_version = 99),
         ("larger than the service accepts", DFN_STATUS_FRAME_SIZE, &|h| h.width = 100_000),
         ("timestamp not after the previous", DFN_STATUS_TIMESTAMP, &|h| h.timestamp_us = 1),
         ("rgb stride of u64::MAX", DFN_STATUS_FRAME_BUFFER, &|h| h.rgb_stride_bytes = u64::MAX),

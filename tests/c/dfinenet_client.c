@@ -27,11 +27,11 @@ STATIC_ASSERT(sizeof(dfn_shm_frame_header) == 128, "frame header layout");
 STATIC_ASSERT(offsetof(dfn_shm_frame_header, width) == 40, "frame header layout");
 STATIC_ASSERT(offsetof(dfn_shm_frame_header, depth_format) == 80, "frame header layout");
 STATIC_ASSERT(offsetof(dfn_shm_frame_header, fx_px) == 88, "frame header layout");
-STATIC_ASSERT(sizeof(dfn_shm_result_header) == 768, "result header layout");
+STATIC_ASSERT(sizeof(dfn_shm_result_header) == 792, "result header layout");
 STATIC_ASSERT(offsetof(dfn_shm_result_header, result) == 64, "result header layout");
-STATIC_ASSERT(offsetof(dfn_shm_result_header, error) == 512, "result header layout");
-STATIC_ASSERT(sizeof(dfn_frame_result) == 448, "dfn_frame_result layout");
-STATIC_ASSERT(sizeof(dfn_timings) == 20, "dfn_timings layout");
+STATIC_ASSERT(offsetof(dfn_shm_result_header, error) == 536, "result header layout");
+STATIC_ASSERT(sizeof(dfn_frame_result) == 472, "dfn_frame_result layout");
+STATIC_ASSERT(sizeof(dfn_timings) == 24, "dfn_timings layout");
 /* The client's own structs (ffi/src/client.rs). */
 STATIC_ASSERT(sizeof(dfn_client_config) == 32, "dfn_client_config layout");
 STATIC_ASSERT(sizeof(dfn_frame_slot) == 64, "dfn_frame_slot layout");

@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-static_assert(sizeof(dfn_frame_result) == 448, "dfn_frame_result layout");
+static_assert(sizeof(dfn_frame_result) == 472, "dfn_frame_result layout");
 
 namespace {
 

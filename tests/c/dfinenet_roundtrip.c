@@ -21,7 +21,7 @@ STATIC_ASSERT(sizeof(dfn_memory_stats) == 48, "dfn_memory_stats layout");
 STATIC_ASSERT(sizeof(dfn_frame) == 104, "dfn_frame layout");
 STATIC_ASSERT(sizeof(dfn_depth_out) == 32, "dfn_depth_out layout");
 STATIC_ASSERT(sizeof(dfn_pose) == 184, "dfn_pose layout");
-STATIC_ASSERT(sizeof(dfn_frame_result) == 448, "dfn_frame_result layout");
+STATIC_ASSERT(sizeof(dfn_frame_result) == 472, "dfn_frame_result layout");
 STATIC_ASSERT(DFN_VERSION_NUMBER == DFN_VERSION_MAJOR * 10000 + DFN_VERSION_MINOR * 100 + DFN_VERSION_PATCH,
               "composite version macro");
 

@@ -91,6 +91,11 @@ fn check_against_rust(outputs: &[(Vec<f32>, dfn_frame_result)]) {
         let dq =
             c_result.world_from_current.quaternion_xyzw.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         assert!(dq < POSE_TOLERANCE, "frame {k}: quaternion differs by {dq}");
+        // the refinement's outcome is carried as the engine reports it
+        assert_eq!(
+            (c_result.pose_refine.start, c_result.pose_refine.refined),
+            (r.pose_refine.start as u32, u32::from(r.pose_refine.refined))
+        );
         assert_eq!(c_result.flags & DFN_FLAG_NO_PREVIOUS_FRAME != 0, k == 0);
         assert_eq!(
             (c_result.valid_depth_px, c_result.model_valid_depth_px),

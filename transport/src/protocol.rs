@@ -12,7 +12,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the shared-memory layout; a service answers a frame of another version with
 /// `DFN_STATUS_PROTOCOL` instead of reading it.
-pub const DFN_SHM_PROTOCOL_VERSION: u32 = 1;
+pub const DFN_SHM_PROTOCOL_VERSION: u32 = 2;
 /// Pixel format of `dfn_shm_frame_header::rgb_format`: interleaved 8-bit R, G, B.
 pub const DFN_RGB8: u32 = 1;
 /// Depth samples are `uint16_t`, `depth_m = raw / depth_scale` (TUM 5000, KITTI 256); 0 = missing.
@@ -100,10 +100,30 @@ pub struct dfn_timings {
     pub depth_graph_us: u32,
     /// Pose graph run (0 without a previous frame).
     pub pose_graph_us: u32,
-    /// Depth copy/resampling and pose chaining.
+    /// Depth copy/resampling, pose refinement and chaining.
     pub postprocess_us: u32,
+    /// Of `postprocess_us`: the pose refinement (0 when it did not run).
+    pub pose_refine_us: u32,
     /// The whole call.
     pub total_us: u32,
+}
+
+/// How the pose refinement (direct alignment of the previous frame onto this one) went.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+pub struct dfn_pose_refine {
+    /// `DFN_REFINE_START_*`: the estimate it started from (`DFN_REFINE_START_NONE`: not run).
+    pub start: u32,
+    /// 1: the refined pose is the answer; 0: the start is (the refinement did not improve it).
+    pub refined: u32,
+    /// Gauss–Newton iterations, all pyramid levels.
+    pub iterations: u32,
+    /// Mean Huber cost per warped pixel at the answer (normalised intensity).
+    pub cost: f32,
+    /// Share of warped pixels within the Huber threshold.
+    pub inlier_share: f32,
+    /// Share of the previous frame's pixels that warped into this image.
+    pub warped_share: f32,
 }
 
 /// What `dfn_engine_process` returns besides depth (and what a result sample carries).
@@ -134,8 +154,8 @@ pub struct dfn_frame_result {
     pub model_valid_depth_px: u32,
     /// Stage timings.
     pub timings: dfn_timings,
-    /// Zero; makes the padding explicit so that every byte of the struct is defined.
-    pub reserved: u32,
+    /// The pose refinement's outcome.
+    pub pose_refine: dfn_pose_refine,
 }
 
 impl dfn_frame_result {
@@ -150,8 +170,22 @@ impl dfn_frame_result {
         valid_depth_px: 0,
         rejected_depth_px: 0,
         model_valid_depth_px: 0,
-        timings: dfn_timings { preprocess_us: 0, depth_graph_us: 0, pose_graph_us: 0, postprocess_us: 0, total_us: 0 },
-        reserved: 0,
+        timings: dfn_timings {
+            preprocess_us: 0,
+            depth_graph_us: 0,
+            pose_graph_us: 0,
+            postprocess_us: 0,
+            pose_refine_us: 0,
+            total_us: 0,
+        },
+        pose_refine: dfn_pose_refine {
+            start: 0,
+            refined: 0,
+            iterations: 0,
+            cost: 0.0,
+            inlier_share: 0.0,
+            warped_share: 0.0,
+        },
     };
 }
 
@@ -159,7 +193,7 @@ impl dfn_frame_result {
 /// `depth_width·depth_height` floats of depth in metres (all zero when `status` ≠ 0).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("dfinenet::shm::ResultHeader.v1")]
+#[type_name("dfinenet::shm::ResultHeader.v2")]
 pub struct dfn_shm_result_header {
     /// `DFN_SHM_PROTOCOL_VERSION`.
     pub protocol_version: u32,
@@ -213,11 +247,12 @@ const _: () = {
     assert!(core::mem::offset_of!(dfn_shm_frame_header, depth_format) == 80);
     assert!(core::mem::offset_of!(dfn_shm_frame_header, fx_px) == 88);
     assert!(core::mem::size_of::<dfn_pose>() == 184);
-    assert!(core::mem::size_of::<dfn_timings>() == 20);
-    assert!(core::mem::size_of::<dfn_frame_result>() == 448);
-    assert!(core::mem::size_of::<dfn_shm_result_header>() == 768);
+    assert!(core::mem::size_of::<dfn_timings>() == 24);
+    assert!(core::mem::size_of::<dfn_pose_refine>() == 24);
+    assert!(core::mem::size_of::<dfn_frame_result>() == 472);
+    assert!(core::mem::size_of::<dfn_shm_result_header>() == 792);
     assert!(core::mem::offset_of!(dfn_shm_result_header, result) == 64);
-    assert!(core::mem::offset_of!(dfn_shm_result_header, error) == 512);
+    assert!(core::mem::offset_of!(dfn_shm_result_header, error) == 536);
 };
 
 /// Where the planes of a `width`×`height` frame sit in its payload (packed rows).
