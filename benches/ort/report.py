@@ -155,6 +155,7 @@ lines += [
     "|---|---:|---:|---:|---|",
     f"| ours, Rust API, whole frame | {rf['p50_ms']:.2f} | {rf['p99_ms']:.2f} | {rf['max_ms']:.2f} | resize 640×480 → model inputs, both graphs concurrently, output copy |",
     f"| ours, inside the graphs | {rf['graphs_p50_ms']:.2f} | {rf['graphs_p99_ms']:.2f} | – | whole frame minus our pre/postprocessing |",
+    *([f"| ours, pose refinement | {rf['pose_refine_p50_ms']:.2f} | {rf['pose_refine_p99_ms']:.2f} | – | direct alignment on the calling thread, part of the whole frame (ORT has none) |"] if rf.get("pose_refine_p50_ms") is not None else []),
     f"| ORT sequential, 2 intra-op threads | {seq['p50_ms']:.2f} | {seq['p99_ms']:.2f} | {seq['max_ms']:.2f} | depth then pose, model-resolution inputs prepared beforehand |",
     f"| ORT concurrent, 2 sessions × 1 thread | {conc['p50_ms']:.2f} | {conc['p99_ms']:.2f} | {conc['max_ms']:.2f} | both graphs at once on two threads |",
     "",
