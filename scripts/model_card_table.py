@@ -104,16 +104,30 @@ if "kitti_velodyne" in reports:
     print(table(ms) + "\n")
     print(check(f"KITTI frame: RMSE {ms[OURS]['rmse_mm']:.0f} mm ≤ IP-Basic {ms[IP_BASIC]['rmse_mm']:.0f} mm", ms[OURS]["rmse_mm"] <= ms[IP_BASIC]["rmse_mm"]) + "\n")
 
-print("**Pose (paper-protocol input), per sequence: ours, identity, constant velocity from the true past (CV)**\n")
-print("| sequence | frames | ATE ours / identity / CV (m) | RPE trans ours / identity / CV (mm) | RPE rot ours / identity / CV (deg) |")
-print("|---|---:|---|---|---|")
+print("**Pose (paper-protocol input), per sequence: ours / identity / constant velocity from our own past (CV own, causal) / constant velocity from the true past (CV true)**\n")
+print("| sequence | frames | ATE (m) | RPE trans (mm) | RPE rot (deg) | path scale (ours) | targets |")
+print("|---|---:|---|---|---|---:|---|")
+pose_verdicts = []
 for s in real + sim:
     if f"{s}_paper" not in reports:
         continue
     o = reports[f"{s}_paper"]["ours"]
-    runs = [o["pose"], o["identity_pose"], o.get("constant_velocity_truth_pose") or {}]
+    runs = [o["pose"], o["identity_pose"], o.get("constant_velocity_pose") or {}, o.get("constant_velocity_truth_pose") or {}]
     cell = lambda key, scale, fmt: " / ".join(format(r[key] * scale, fmt) if key in r else "–" for r in runs)  # noqa: E731
-    print(f"| {s} | {runs[0]['poses']} | {cell('ate_rmse_m', 1, '.3f')} | {cell('rpe_trans_rmse_m', 1000, '.1f')} | {cell('rpe_rot_rmse_deg', 1, '.3f')} |")
+    ours, ident, cv = runs[0], runs[1], runs[2]
+    checks = {
+        "trans ≤ 0.5×identity": ours["rpe_trans_rmse_m"] <= 0.5 * ident["rpe_trans_rmse_m"],
+        "rot ≤ 0.5×identity": ours["rpe_rot_rmse_deg"] <= 0.5 * ident["rpe_rot_rmse_deg"],
+        "trans < CV own": bool(cv) and ours["rpe_trans_rmse_m"] < cv["rpe_trans_rmse_m"],
+        "rot < CV own": bool(cv) and ours["rpe_rot_rmse_deg"] < cv["rpe_rot_rmse_deg"],
+        "scale ±10 %": abs(ours.get("path_scale", 0.0) - 1.0) <= 0.1,
+    }
+    failed = [k for k, ok in checks.items() if not ok]
+    pose_verdicts.append((s, not failed))
+    verdict = "PASS" if not failed else "FAIL: " + ", ".join(failed)
+    print(f"| {s} | {ours['poses']} | {cell('ate_rmse_m', 1, '.3f')} | {cell('rpe_trans_rmse_m', 1000, '.1f')} | {cell('rpe_rot_rmse_deg', 1, '.3f')} | {ours.get('path_scale', 0.0):.2f} | {verdict} |")
+if pose_verdicts:
+    print(f"\n**Pose targets: {sum(ok for _, ok in pose_verdicts)} of {len(pose_verdicts)} sequences PASS** (RPE translation and rotation ≤ 0.5 × identity and below CV own, path scale within 10 %)")
 
 passed = sum(ok for _, ok in verdicts)
 print(f"\n**Depth targets: {passed} of {len(verdicts)} PASS**" + "".join(f"\n- {'PASS' if ok else 'FAIL'}: {w}" for w, ok in verdicts))

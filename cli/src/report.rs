@@ -37,6 +37,9 @@ pub struct PoseMetrics {
     pub rpe_rot_rmse_deg: f64,
     /// Matched poses.
     pub poses: usize,
+    /// The estimate's path length over the true one (1 = right scale); 0 when unknown.
+    #[serde(default)]
+    pub path_scale: f64,
 }
 
 /// What a run or an evaluation measured.
@@ -104,7 +107,13 @@ pub fn pose_metrics(reference: &[trajectory::Stamped], estimate: &[trajectory::S
     let pairs = trajectory::associate(reference, estimate, 0.01);
     let (ate, _) = trajectory::ate(&pairs).ok()?;
     let (t, r) = trajectory::rpe(&pairs).ok()?;
-    Some(PoseMetrics { ate_rmse_m: ate.rmse, rpe_trans_rmse_m: t.rmse, rpe_rot_rmse_deg: r.rmse, poses: pairs.len() })
+    Some(PoseMetrics {
+        ate_rmse_m: ate.rmse,
+        rpe_trans_rmse_m: t.rmse,
+        rpe_rot_rmse_deg: r.rmse,
+        poses: pairs.len(),
+        path_scale: trajectory::path_length_ratio(&pairs).unwrap_or(0.0),
+    })
 }
 
 /// Accumulates per-frame depth errors and poses.
@@ -164,12 +173,15 @@ pub const DEPTH_HEADER: &str =
 
 /// A Markdown table row of pose metrics.
 pub fn pose_row(name: &str, p: &PoseMetrics) -> String {
-    format!("| {name:<22} | {:>10.4} | {:>12.4} | {:>13.3} |", p.ate_rmse_m, p.rpe_trans_rmse_m, p.rpe_rot_rmse_deg)
+    format!(
+        "| {name:<22} | {:>10.4} | {:>12.4} | {:>13.3} | {:>10.3} |",
+        p.ate_rmse_m, p.rpe_trans_rmse_m, p.rpe_rot_rmse_deg, p.path_scale
+    )
 }
 
 /// Header of [`pose_row`] tables.
 pub const POSE_HEADER: &str =
-    "| pose                   | ATE RMSE (m) | RPE trans (m) | RPE rot (deg) |\n|---|---:|---:|---:|";
+    "| pose                   | ATE RMSE (m) | RPE trans (m) | RPE rot (deg) | path scale |\n|---|---:|---:|---:|---:|";
 
 /// What `dfinenet run` prints.
 pub fn run_text(s: &crate::run::RunSummary) -> String {

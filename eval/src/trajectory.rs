@@ -111,6 +111,20 @@ pub fn ate(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, Is
     Ok((ErrorStats::of(errors), align))
 }
 
+/// Trajectory scale: the estimate's path length over the reference's, over the matched
+/// poses (1 = right scale; a monocular-like estimate that halves every step gives 0.5).
+/// `None` when the reference does not move.
+pub fn path_length_ratio(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Option<f64> {
+    let (mut reference, mut estimate) = (0.0, 0.0);
+    for w in pairs.windows(2) {
+        if let [(r0, e0), (r1, e1)] = w {
+            reference += (r1.translation.vector - r0.translation.vector).norm();
+            estimate += (e1.translation.vector - e0.translation.vector).norm();
+        }
+    }
+    (reference > 0.0).then(|| estimate / reference)
+}
+
 /// Relative pose error over consecutive matched poses: for each step,
 /// `E = (Q_i⁻¹ Q_{i+1})⁻¹ (P_i⁻¹ P_{i+1})`; returns (translation errors in m, rotation
 /// errors in degrees). Needs 2 matched poses.
@@ -206,6 +220,23 @@ mod tests {
         let (rt, _) = rpe(&pairs).unwrap();
         assert!(rt.mean > 0.15, "{rt:?}");
         assert!(matches!(super::ate(&pairs[..2]), Err(TrajectoryError::TooFewMatches { .. })));
+    }
+
+    #[test]
+    fn path_scale_is_one_for_a_moved_copy_and_a_half_for_a_halved_path() {
+        let reference = path(50);
+        let moved =
+            Isometry3::from_parts(Translation3::new(1.0, -2.0, 0.5), UnitQuaternion::from_euler_angles(0.3, 0.0, 1.0));
+        let copy: Vec<Stamped> = reference.iter().map(|(t, p)| (*t, moved * p)).collect();
+        let half: Vec<Stamped> = reference
+            .iter()
+            .map(|(t, p)| (*t, Isometry3::from_parts(Translation3::from(p.translation.vector * 0.5), p.rotation)))
+            .collect();
+        let ratio = |e: &[Stamped]| path_length_ratio(&associate(&reference, e, 0.01)).unwrap();
+        assert!((ratio(&copy) - 1.0).abs() < 1e-9);
+        assert!((ratio(&half) - 0.5).abs() < 1e-9);
+        let still: Vec<Stamped> = reference.iter().map(|(t, _)| (*t, Isometry3::identity())).collect();
+        assert_eq!(path_length_ratio(&associate(&still, &still, 0.01)), None);
     }
 
     #[test]
