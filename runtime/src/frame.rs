@@ -237,3 +237,60 @@ fn check_plane(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod properties {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    /// Strides as callers get them wrong: small, exact, padded, and near the type's limits.
+    fn stride(row: usize) -> impl Strategy<Value = usize> {
+        prop_oneof![
+            0..row.saturating_mul(3).max(1),
+            Just(row),
+            row..row + 64,
+            (usize::MAX / 4)..=usize::MAX,
+            any::<usize>(),
+        ]
+    }
+
+    proptest! {
+        /// A plane passes the check exactly when its buffer holds every row at its stride
+        /// (computed without overflow), and then every row reads in full.
+        #[test]
+        fn a_checked_rgb_plane_reads_every_row_in_full(
+            (width, height, stride_bytes) in (1u32..48, 1u32..48).prop_flat_map(|(w, h)| (Just(w), Just(h), stride(3 * w as usize))),
+            slack in 0usize..8,
+            short in any::<bool>(),
+        ) {
+            let row = 3 * width as usize;
+            let exact = u128::from(height - 1) * stride_bytes as u128 + row as u128;
+            // a buffer of the exact size (or a little more), or one byte short, when that fits in memory
+            let len = if exact > 1 << 20 { 1 << 12 } else if short { exact as usize - 1 } else { exact as usize + slack };
+            let data = vec![0u8; len];
+            let image = RgbImage { data: &data, width, height, stride_bytes };
+            let fits = stride_bytes >= row && exact <= len as u128;
+            prop_assert_eq!(image.check().is_ok(), fits, "stride {} len {} exact {}", stride_bytes, len, exact);
+            if fits {
+                for y in 0..height as usize {
+                    prop_assert_eq!(image.row(y).len(), row);
+                }
+            }
+        }
+
+        /// The same rule for depth, whatever the caller's stride and length claim, and never a panic.
+        #[test]
+        fn depth_geometry_is_refused_unless_it_fits(
+            width in 0u32..=MAX_SENSOR_SIDE_PX + 1,
+            height in 0u32..=MAX_SENSOR_SIDE_PX + 1,
+            stride_px in any::<usize>(),
+            len in any::<usize>(),
+        ) {
+            let ok = check_plane("depth", width, height, stride_px, width as usize, len).is_ok();
+            let dims = width > 0 && height > 0 && width <= MAX_SENSOR_SIDE_PX && height <= MAX_SENSOR_SIDE_PX;
+            let exact = u128::from(height.saturating_sub(1)) * stride_px as u128 + u128::from(width);
+            prop_assert_eq!(ok, dims && stride_px >= width as usize && exact <= len as u128);
+        }
+    }
+}
