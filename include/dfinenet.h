@@ -330,7 +330,7 @@ typedef struct dfn_pose_refine {
    */
   uint32_t iterations;
   /**
-   * Mean Huber cost per warped pixel at the answer (normalised intensity).
+   * Mean Huber cost per warped pixel at the answer (normalised intensity; 0 when none warped).
    */
   float cost;
   /**

@@ -63,7 +63,8 @@ pub struct AlignQuality {
     pub refined: bool,
     /// Gauss–Newton iterations run, all levels.
     pub iterations: u32,
-    /// Mean Huber cost per warped pixel on the finest level at the answer.
+    /// Mean Huber cost per warped pixel on the finest level at the answer (0 when no pixel
+    /// warped: see `warped_share`).
     pub cost: f32,
     /// Share of warped pixels whose residual is within the Huber threshold.
     pub inlier_share: f32,
@@ -243,7 +244,7 @@ impl DirectAligner {
         let keep = refined.warped as f32 >= MIN_WARPED_SHARE * used && mean(&refined) <= mean(&at_start);
         let (answer, stats) = if keep { (cur_from_prev, &refined) } else { (start, &at_start) };
         quality.refined = keep;
-        quality.cost = mean(stats) as f32;
+        quality.cost = if stats.warped > 0 { mean(stats) as f32 } else { 0.0 };
         quality.inlier_share = if stats.warped > 0 { stats.inliers as f32 / stats.warped as f32 } else { 0.0 };
         quality.warped_share = stats.warped as f32 / used;
         (answer.inverse(), quality)

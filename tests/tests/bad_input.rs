@@ -276,3 +276,56 @@ fn sensor_side_above_the_limit() {
         .unwrap_err();
     assert!(matches!(err, EngineError::Frame(FrameError::TooLarge { .. })), "{err}");
 }
+
+/// Reference frame 0's geometry and intrinsics with other planes, `k` frames later.
+fn with_planes<'a>(r: &'a Reference, k: u64, rgb: &'a [u8], depth: &'a [u16]) -> Frame<'a> {
+    let base = r.frame(0);
+    Frame {
+        timestamp_us: base.timestamp_us + k * 33_333,
+        rgb: RgbImage { data: rgb, ..base.rgb },
+        depth: SparseDepth { pixels: DepthPixels::U16 { data: depth, scale: r.depth_scale }, ..base.depth },
+        ..base
+    }
+}
+
+/// The pose refinement under input it cannot use — black frames, a frame that has nothing to
+/// do with the previous one, frames without any depth sample — gives a finite rigid pose,
+/// says it kept its start, and the next good frame is refined as usual.
+#[test]
+fn pose_refinement_on_black_unrelated_and_depthless_frames_stays_finite_and_says_so() {
+    use dfinenet_runtime::align::AlignStart;
+    let reference = Reference::load();
+    let n = (reference.width * reference.height) as usize;
+    let mut engine =
+        Engine::new(dfinenet_runtime::EngineConfig { require_valid_depth: false, ..fixture_config() }).unwrap();
+    let mut depth = vec![0.0f32; n];
+    let black = vec![0u8; 3 * n];
+    let noise: Vec<u8> = (0..3 * n).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+    let no_depth = vec![0u16; n];
+    let (good_rgb, good_depth) = (&reference.frames[0].rgb[..], &reference.frames[0].depth[..]);
+    let frames = [
+        (&black[..], good_depth),
+        (&black, good_depth),
+        (&noise, good_depth),
+        (good_rgb, &no_depth),
+        (good_rgb, good_depth),
+    ];
+    for (k, (rgb, d)) in frames.into_iter().enumerate() {
+        let frame = with_planes(&reference, k as u64, rgb, d);
+        let r = engine.process(&frame, &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
+        let p = r.prev_from_current;
+        assert!(p.translation.vector.iter().all(|v| v.is_finite()), "frame {k}: {p:?}");
+        assert!((p.rotation.norm() - 1.0).abs() < 1e-9, "frame {k}: rotation not unit");
+        if k == 0 {
+            assert_eq!(r.pose_refine.start, AlignStart::None);
+        } else {
+            assert_ne!(r.pose_refine.start, AlignStart::None, "frame {k}");
+        }
+        if k == 1 {
+            // two black images: no pixel carries information, the start is the answer
+            assert!(!r.pose_refine.refined, "frame {k}: {:?}", r.pose_refine);
+        }
+        let q = r.pose_refine;
+        assert!(q.cost.is_finite() && q.inlier_share.is_finite() && q.warped_share.is_finite(), "frame {k}: {q:?}");
+    }
+}

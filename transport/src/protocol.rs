@@ -118,7 +118,7 @@ pub struct dfn_pose_refine {
     pub refined: u32,
     /// Gauss–Newton iterations, all pyramid levels.
     pub iterations: u32,
-    /// Mean Huber cost per warped pixel at the answer (normalised intensity).
+    /// Mean Huber cost per warped pixel at the answer (normalised intensity; 0 when none warped).
     pub cost: f32,
     /// Share of warped pixels within the Huber threshold.
     pub inlier_share: f32,
