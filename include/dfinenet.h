@@ -1041,81 +1041,6 @@ dfn_status dfn_client_last_error(const struct dfn_client *client,
                                  size_t *out_len);
 
 /**
- * Subscribes to the results of the service `service_name` (NUL-terminated).
- *
- * # Safety
- * `service_name` NULL or NUL-terminated; `out_observer` NULL or writable; `error_buf` NULL or
- * valid for `error_buf_len` bytes.
- *
- * # Errors
- * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_INVALID_ARGUMENT` (not UTF-8),
- * `DFN_STATUS_SERVICE_UNAVAILABLE`, `DFN_STATUS_PANIC`; the reason goes to `error_buf`.
- *
- * Real time: NOT real-time: maps shared memory, creates ports.
- */
-dfn_status dfn_observer_new(const char *service_name,
-                            struct dfn_observer **out_observer,
-                            char *error_buf,
-                            size_t error_buf_len);
-
-/**
- * Unsubscribes and frees the observer (and a result it holds). NULL is a no-op.
- *
- * # Safety
- * `observer` NULL or a live handle, not used afterwards.
- *
- * Real time: NOT real-time.
- */
-void dfn_observer_free(struct dfn_observer *observer);
-
-/**
- * Waits up to `timeout_us` for the next result of any client (right after `dfn_observer_new`:
- * the last one published) and holds it in shared memory, releasing one held from before.
- *
- * # Safety
- * `observer` NULL or a live handle; `out_result` NULL or writable.
- *
- * # Errors
- * `DFN_STATUS_TIMEOUT` / `DFN_STATUS_INTERRUPTED` (> 0, `*out_result` untouched),
- * `DFN_STATUS_SERVICE_GONE` (no service runs), `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
- *
- * Real time: blocks at most `timeout_us` on a listener, no allocation.
- */
-dfn_status dfn_observer_wait_next(struct dfn_observer *observer,
-                                  uint64_t timeout_us,
-                                  struct dfn_client_result *out_result);
-
-/**
- * Hands the held result back to shared memory.
- *
- * # Safety
- * `observer` NULL or a live handle.
- *
- * # Errors
- * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (no result held), `DFN_STATUS_POISONED`.
- *
- * Real time: bounded, no allocation.
- */
-dfn_status dfn_observer_release_result(struct dfn_observer *observer);
-
-/**
- * Copies the message of the observer's last failed call (see `dfn_client_last_error`).
- *
- * # Safety
- * `observer` NULL or a live handle; `buf` NULL or valid for `buf_len` bytes; `out_len` NULL
- * or writable.
- *
- * # Errors
- * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_BUFFER_TOO_SMALL`.
- *
- * Real time: no allocation, bounded.
- */
-dfn_status dfn_observer_last_error(const struct dfn_observer *observer,
-                                   char *buf,
-                                   size_t buf_len,
-                                   size_t *out_len);
-
-/**
  * Fills `config` with defaults: ABI fields set, no model sources, workers pinned, 1 s gap
  * limit, valid depth required, `DFN_DEFAULT_MEMORY_BUDGET` of fixed memory.
  *
@@ -1266,6 +1191,81 @@ dfn_status dfn_engine_last_error(const struct dfn_engine *engine,
  * Real time: no allocation, bounded (takes the pool's spin lock briefly). Thread-safe.
  */
 dfn_status dfn_memory_stats_get(struct dfn_memory_stats *out);
+
+/**
+ * Subscribes to the results of the service `service_name` (NUL-terminated).
+ *
+ * # Safety
+ * `service_name` NULL or NUL-terminated; `out_observer` NULL or writable; `error_buf` NULL or
+ * valid for `error_buf_len` bytes.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_INVALID_ARGUMENT` (not UTF-8),
+ * `DFN_STATUS_SERVICE_UNAVAILABLE`, `DFN_STATUS_PANIC`; the reason goes to `error_buf`.
+ *
+ * Real time: NOT real-time: maps shared memory, creates ports.
+ */
+dfn_status dfn_observer_new(const char *service_name,
+                            struct dfn_observer **out_observer,
+                            char *error_buf,
+                            size_t error_buf_len);
+
+/**
+ * Unsubscribes and frees the observer (and a result it holds). NULL is a no-op.
+ *
+ * # Safety
+ * `observer` NULL or a live handle, not used afterwards.
+ *
+ * Real time: NOT real-time.
+ */
+void dfn_observer_free(struct dfn_observer *observer);
+
+/**
+ * Waits up to `timeout_us` for the next result of any client (right after `dfn_observer_new`:
+ * the last one published) and holds it in shared memory, releasing one held from before.
+ *
+ * # Safety
+ * `observer` NULL or a live handle; `out_result` NULL or writable.
+ *
+ * # Errors
+ * `DFN_STATUS_TIMEOUT` / `DFN_STATUS_INTERRUPTED` (> 0, `*out_result` untouched),
+ * `DFN_STATUS_SERVICE_GONE` (no service runs), `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_TRANSPORT`, `DFN_STATUS_POISONED`, `DFN_STATUS_PANIC`.
+ *
+ * Real time: blocks at most `timeout_us` on a listener, no allocation.
+ */
+dfn_status dfn_observer_wait_next(struct dfn_observer *observer,
+                                  uint64_t timeout_us,
+                                  struct dfn_client_result *out_result);
+
+/**
+ * Hands the held result back to shared memory.
+ *
+ * # Safety
+ * `observer` NULL or a live handle.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_CALL_ORDER` (no result held), `DFN_STATUS_POISONED`.
+ *
+ * Real time: bounded, no allocation.
+ */
+dfn_status dfn_observer_release_result(struct dfn_observer *observer);
+
+/**
+ * Copies the message of the observer's last failed call (see `dfn_client_last_error`).
+ *
+ * # Safety
+ * `observer` NULL or a live handle; `buf` NULL or valid for `buf_len` bytes; `out_len` NULL
+ * or writable.
+ *
+ * # Errors
+ * `DFN_STATUS_NULL_ARGUMENT`, `DFN_STATUS_BUFFER_TOO_SMALL`.
+ *
+ * Real time: no allocation, bounded.
+ */
+dfn_status dfn_observer_last_error(const struct dfn_observer *observer,
+                                   char *buf,
+                                   size_t buf_len,
+                                   size_t *out_len);
 
 /**
  * A static, NUL-terminated description of `status` ("unknown status" for unknown codes).

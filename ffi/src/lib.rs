@@ -14,12 +14,14 @@ mod engine;
 mod handle;
 mod memory;
 mod message;
+mod observer;
 mod status;
 mod types;
 
 pub use client::*;
 pub use engine::*;
 pub use memory::*;
+pub use observer::*;
 pub use status::*;
 pub use types::*;
 
