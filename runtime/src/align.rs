@@ -289,7 +289,7 @@ fn prepare_reference(level: &mut Level, k: &[f32; 4]) {
                 level.previous.get(i).copied().unwrap_or(0.0)
             };
             let z = level.previous_depth.get(y * w + x).copied().unwrap_or(0.0);
-            if !(z > MIN_DEPTH_M) || !z.is_finite() {
+            if !z.is_finite() || z <= MIN_DEPTH_M {
                 continue;
             }
             let gx = 0.5 * (at(1, 0) - at(-1, 0));
