@@ -7,7 +7,8 @@
 #   2. the same indoor sequences with every other sensor model (lidar16/32/64, stereo, tof,
 #      vio: a few hundred textured points);
 #   3. the real validation sequences of train/real_data_sources.json (never trained on),
-#      paper protocol and clean, when they have been extracted (python -m dfinenet_train.real_data);
+#      paper protocol, clean, 32-beam LiDAR and VIO points, when they have been extracted
+#      (python -m dfinenet_train.real_data);
 #   4. one real KITTI frame with its own LiDAR scan.
 # Two jobs at a time (the machine's two cores).
 #
@@ -19,8 +20,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
-bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/release/dfinenet}"
-[ -x "$bin" ] || { echo "no $bin: cargo build --release --workspace --bins --locked" >&2; exit 1; }
+# The dev build (the one the tests build; tract and the baselines optimised) scores the same as
+# a release build: accuracy is measured here, not speed.
+bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/debug/dfinenet}"
+[ -x "$bin" ] || { echo "no $bin: cargo build --workspace --all-targets --locked" >&2; exit 1; }
 out="${1:-/var/tmp/dfinenet-model-card}"
 export RUST_LOG="${RUST_LOG:-warn}"
 model="${DFINENET_MODEL:-models/dfinenet-rt}"   # the files the binary embeds; read from disk so a rebuild is not needed
@@ -44,7 +47,7 @@ for spec in "${split[@]}"; do
 done
 for name in $(python3 -c 'import json; print(" ".join(s["name"] for s in json.load(open("train/real_data_sources.json")) if s["split"] == "validation"))'); do
   if [ -f "$real/$name/rgb.txt" ]; then
-    for input in paper clean; do echo "$real/$name $input $real_frames real_$name" >>"$jobs"; done
+    for input in paper clean lidar32 vio; do echo "$real/$name $input $real_frames real_$name" >>"$jobs"; done
   else
     echo "no $real/$name (python -m dfinenet_train.real_data $name): skipped" >&2
   fi
