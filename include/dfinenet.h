@@ -121,6 +121,12 @@
 #define DFN_FLAG_NO_VALID_DEPTH 8
 
 /**
+ * The pose refinement ran but did not improve on its start; the pose is that start
+ * (`dfn_frame_result.pose_refine.start` says which).
+ */
+#define DFN_FLAG_POSE_NOT_REFINED 16
+
+/**
  * Default `dfn_config.memory_budget_bytes` (64 MiB). A literal, because cbindgen silently
  * drops constants it cannot evaluate; the assertion below keeps it equal to the runtime's.
  */

@@ -68,6 +68,7 @@ const _: () = {
     assert!(DFN_FLAG_TIME_GAP == F::TIME_GAP);
     assert!(DFN_FLAG_REJECTED_DEPTH == F::REJECTED_DEPTH);
     assert!(DFN_FLAG_NO_VALID_DEPTH == F::NO_VALID_DEPTH);
+    assert!(DFN_FLAG_POSE_NOT_REFINED == F::POSE_NOT_REFINED);
 };
 
 #[cfg(test)]

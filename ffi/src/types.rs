@@ -58,6 +58,9 @@ pub const DFN_FLAG_TIME_GAP: u32 = 2;
 pub const DFN_FLAG_REJECTED_DEPTH: u32 = 4;
 /// No valid depth sample: depth from RGB alone (only with `require_valid_depth = 0`).
 pub const DFN_FLAG_NO_VALID_DEPTH: u32 = 8;
+/// The pose refinement ran but did not improve on its start; the pose is that start
+/// (`dfn_frame_result.pose_refine.start` says which).
+pub const DFN_FLAG_POSE_NOT_REFINED: u32 = 16;
 
 /// How to build an engine. Fill with `dfn_config_init`, then set the model sources.
 #[repr(C)]

@@ -85,6 +85,10 @@ impl FrameFlags {
     pub const REJECTED_DEPTH: u32 = 1 << 2;
     /// No valid depth sample: depth comes from RGB alone (only when allowed by config).
     pub const NO_VALID_DEPTH: u32 = 1 << 3;
+    /// The pose refinement ran but did not improve on its start (too few pixels warped, or a
+    /// higher cost): the pose is that start — the pose graph's estimate, the constant-velocity
+    /// prior or no motion, see [`FrameResult::pose_refine`].
+    pub const POSE_NOT_REFINED: u32 = 1 << 4;
 
     /// Whether `bit` is set.
     pub fn contains(self, bit: u32) -> bool {
@@ -500,6 +504,9 @@ impl Engine {
             if use_previous && aligner.has_previous() {
                 let k = frame.intrinsics.scaled(frame.size(), self.metadata.pose_size);
                 (prev_from_current, pose_refine) = aligner.align(&k, &network, &self.last_motion);
+                if !pose_refine.refined {
+                    flags |= FrameFlags::POSE_NOT_REFINED;
+                }
             }
             aligner.set_current_depth(depth, dw, dh);
         }

@@ -324,6 +324,7 @@ fn pose_refinement_on_black_unrelated_and_depthless_frames_stays_finite_and_says
         if k == 1 {
             // two black images: no pixel carries information, the start is the answer
             assert!(!r.pose_refine.refined, "frame {k}: {:?}", r.pose_refine);
+            assert!(r.flags.contains(dfinenet_runtime::FrameFlags::POSE_NOT_REFINED));
         }
         let q = r.pose_refine;
         assert!(q.cost.is_finite() && q.inlier_share.is_finite() && q.warped_share.is_finite(), "frame {k}: {q:?}");
