@@ -143,33 +143,21 @@ impl DirectAligner {
 
     /// The current frame's grey pyramid from its normalised CHW RGB at the finest level's size.
     pub fn set_current_image(&mut self, chw: &[f32]) {
-        let Some((first, rest)) = self.levels.split_first_mut() else { return };
+        let Some(first) = self.levels.first_mut() else { return };
         let n = first.width * first.height;
         let (r, gb) = chw.split_at(n.min(chw.len()));
         let (g, b) = gb.split_at(n.min(gb.len()));
         for (((dst, r), g), b) in first.current.iter_mut().zip(r).zip(g).zip(b) {
             *dst = (r + g + b) * (1.0 / 3.0);
         }
-        let mut finer = &first.current;
-        let mut finer_w = first.width;
-        for level in rest {
-            halve(finer, finer_w, &mut level.current, level.width, level.height);
-            finer = &level.current;
-            finer_w = level.width;
-        }
+        halve_down(&mut self.levels, |l| &mut l.current, Zeros::AreValues);
     }
 
     /// The current frame's depth (m, at `width`×`height`, any size), kept for the next frame.
     pub fn set_current_depth(&mut self, depth: &[f32], width: usize, height: usize) {
-        let Some((first, rest)) = self.levels.split_first_mut() else { return };
+        let Some(first) = self.levels.first_mut() else { return };
         crate::preprocess::resample_plane(depth, width, height, &mut first.current_depth, first.width, first.height);
-        let mut finer = &first.current_depth;
-        let mut finer_w = first.width;
-        for level in rest {
-            halve(finer, finer_w, &mut level.current_depth, level.width, level.height);
-            finer = &level.current_depth;
-            finer_w = level.width;
-        }
+        halve_down(&mut self.levels, |l| &mut l.current_depth, Zeros::AreMissing);
     }
 
     /// The current frame becomes the previous one (after [`Self::set_current_image`] and
@@ -257,8 +245,25 @@ fn level_intrinsics(k: &Intrinsics, l: usize) -> [f32; 4] {
     [(k.fx_px * s) as f32, (k.fy_px * s) as f32, ((k.cx_px + 0.5) * s - 0.5) as f32, ((k.cy_px + 0.5) * s - 0.5) as f32]
 }
 
-/// 2×2 mean of `src` (width `src_w`) into `dst`; for depth, zeros (no depth) are left out.
-fn halve(src: &[f32], src_w: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
+/// What a 0 in a plane is: an intensity like any other, or a missing depth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Zeros {
+    AreValues,
+    AreMissing,
+}
+
+/// Fills every coarser level's `plane` from the level above it by [`halve`].
+fn halve_down(levels: &mut [Level], plane: impl Fn(&mut Level) -> &mut Vec<f32>, zeros: Zeros) {
+    for l in 1..levels.len() {
+        let (finer, coarser) = levels.split_at_mut(l);
+        let (Some(f), Some(c)) = (finer.last_mut(), coarser.first_mut()) else { continue };
+        let (fw, cw, ch) = (f.width, c.width, c.height);
+        halve(plane(f), fw, plane(c), cw, ch, zeros);
+    }
+}
+
+/// 2×2 mean of `src` (width `src_w`) into `dst`; missing zeros are left out of the mean.
+fn halve(src: &[f32], src_w: usize, dst: &mut [f32], dst_w: usize, dst_h: usize, zeros: Zeros) {
     for (y, row) in dst.chunks_exact_mut(dst_w).take(dst_h).enumerate() {
         let top = src.get(2 * y * src_w..).unwrap_or(&[]);
         let bottom = src.get((2 * y + 1) * src_w..).unwrap_or(&[]);
@@ -266,7 +271,7 @@ fn halve(src: &[f32], src_w: usize, dst: &mut [f32], dst_w: usize, dst_h: usize)
             let taps = [top.get(2 * x), top.get(2 * x + 1), bottom.get(2 * x), bottom.get(2 * x + 1)];
             let (mut sum, mut n) = (0.0f32, 0u32);
             for v in taps.into_iter().flatten() {
-                if *v != 0.0 {
+                if *v != 0.0 || zeros == Zeros::AreValues {
                     sum += v;
                     n += 1;
                 }
