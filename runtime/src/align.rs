@@ -36,6 +36,12 @@ const MIN_DEPTH_M: f32 = 0.05;
 /// The refined pose is kept only if at least this share of the reference pixels warps
 /// inside the current image.
 pub const MIN_WARPED_SHARE: f32 = 0.3;
+/// … and at least this share of the warped pixels ends within the Huber threshold: an image
+/// unrelated to the previous one (a dropped stretch of frames, a camera switch) can still
+/// lower the cost by a spurious fit, but leaves few residuals small (a random image: under
+/// 0.25, the unit test). Real consecutive frames: median 0.84, 5th percentile 0.43, lowest
+/// 0.28 over 300 frames of TUM fr1_xyz (hand-held, motion blur).
+pub const MIN_INLIER_SHARE: f32 = 0.25;
 /// A Gauss–Newton step smaller than this (translation m + rotation rad) ends a level early.
 const NEGLIGIBLE_STEP: f64 = 1e-6;
 
@@ -229,7 +235,10 @@ impl DirectAligner {
         let refined = accumulate(finest, &kf, &cur_from_prev, false);
         let used = finest.used.max(1) as f32;
         let mean = |n: &Normal| if n.warped > 0 { n.cost / n.warped as f64 } else { f64::INFINITY };
-        let keep = refined.warped as f32 >= MIN_WARPED_SHARE * used && mean(&refined) <= mean(&at_start);
+        let inliers = if refined.warped > 0 { refined.inliers as f32 / refined.warped as f32 } else { 0.0 };
+        let keep = refined.warped as f32 >= MIN_WARPED_SHARE * used
+            && inliers >= MIN_INLIER_SHARE
+            && mean(&refined) <= mean(&at_start);
         let (answer, stats) = if keep { (cur_from_prev, &refined) } else { (start, &at_start) };
         quality.refined = keep;
         quality.cost = if stats.warped > 0 { mean(stats) as f32 } else { 0.0 };
@@ -445,6 +454,19 @@ mod tests {
         let (got, q) = a.align(&K, &far_off, &truth);
         assert_eq!(q.start, AlignStart::ConstantVelocity);
         assert!(errors(&got, &truth).0 < 0.003, "{q:?}");
+    }
+
+    #[test]
+    fn an_unrelated_image_keeps_the_start() {
+        let mut a = aligner_with_previous(&render(&Isometry3::identity()), PLANE_Z_M as f32);
+        let noise: Vec<f32> =
+            (0..3 * W * H).map(|i| ((i / 3).wrapping_mul(2_654_435_761) % 1000) as f32 / 500.0 - 1.0).collect();
+        a.set_current_image(&noise);
+        let network = Isometry3::from_parts(Translation3::new(0.01, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.0));
+        let (got, q) = a.align(&K, &network, &Isometry3::identity());
+        assert!(!q.refined, "{q:?}");
+        assert!(q.inlier_share < MIN_INLIER_SHARE, "{q:?}");
+        assert!(got.translation.vector.iter().all(|v| v.is_finite()));
     }
 
     #[test]

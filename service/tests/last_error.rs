@@ -94,7 +94,7 @@ fn engine_failures_set_their_own_text() {
 #[test]
 fn client_and_observer_failures_set_their_own_text() {
     let name = unique_name("last-error");
-    let _service = ServiceProcess::start(&name);
+    let mut service = ServiceProcess::start(&name);
     let service_name = CString::new(name.as_str()).unwrap();
     let mut err = [0 as c_char; DFN_ERROR_MAX_LEN];
     let mut client = null_mut();
@@ -112,6 +112,7 @@ fn client_and_observer_failures_set_their_own_text() {
 
         let c = client;
         let read: LastError<dfn_client> = dfn_client_last_error;
+        let read_client = read;
         let info = dfn_client_frame_info {
             timestamp_us: 1,
             fx_px: 500.0,
@@ -153,6 +154,16 @@ fn client_and_observer_failures_set_their_own_text() {
         });
         fresh(read, o, "observer wait_next(NULL)", DFN_STATUS_NULL_ARGUMENT, "out_result", || {
             dfn_observer_wait_next(o, 1000, null_mut())
+        });
+
+        // The service dies: waits say so (not a timeout), with their own text.
+        service.kill_9();
+        let mut result = std::mem::MaybeUninit::<dfn_client_result>::uninit();
+        fresh(read_client, c, "wait_result, service killed", DFN_STATUS_SERVICE_GONE, "stopped or died", || {
+            dfn_client_wait_result(c, 1, 50_000, result.as_mut_ptr())
+        });
+        fresh(read, o, "observer wait_next, service killed", DFN_STATUS_SERVICE_GONE, "stopped or died", || {
+            dfn_observer_wait_next(o, 50_000, result.as_mut_ptr())
         });
         dfn_observer_free(observer);
         dfn_client_free(client);

@@ -16,7 +16,9 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 #[test]
 fn depth_and_pose_match_onnxruntime() {
     let reference = Reference::load();
-    let mut engine = fixture_engine();
+    // the graphs' own outputs: the pose refinement (tested in runtime/src/align.rs and
+    // bad_input.rs) would replace the graph's pose
+    let mut engine = Engine::new(EngineConfig { refine_pose: false, ..fixture_config() }).unwrap();
     assert_eq!(engine.depth_size(), (reference.width, reference.height));
     let mut depth = vec![0.0f32; (reference.width * reference.height) as usize];
 
