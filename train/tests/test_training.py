@@ -7,8 +7,9 @@ from dfinenet_train import train
 
 
 def _run(seq, out, steps, resume=False):
+    # the fixture sequence is 320×240; the pull-push fill needs sides divisible by 16
     args = ["--data", str(seq), "--out", str(out), "--steps", str(steps), "--batch", "2", "--sensor", "paper",
-            "--depth-size", "120x160", "--pose-size", "60x80", "--lr", "1e-3", "--checkpoint-every", "10", "--quiet"]
+            "--depth-size", "240x320", "--pose-size", "120x160", "--lr", "1e-3", "--checkpoint-every", "10", "--quiet"]
     return train.train(train.parser().parse_args(args + (["--resume"] if resume else [])))
 
 
@@ -17,7 +18,7 @@ def test_twenty_steps_lower_the_loss(sim_sequence, tmp_path):
     first, last = summary["first_losses"], summary["last_losses"]
     assert sum(last) / len(last) < 0.8 * sum(first) / len(first), summary
     rows = list(csv.DictReader((tmp_path / "losses.csv").open()))
-    assert len(rows) == 20 and {"supervised", "relative", "photometric", "smoothness", "mask"} <= set(rows[0])
+    assert len(rows) == 20 and {"supervised", "relative", "vs_fill", "photometric", "smoothness", "mask"} <= set(rows[0])
     assert json.loads((tmp_path / "summary.json").read_text())["steps"] == 20
 
 
