@@ -19,7 +19,7 @@
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
-use crate::frame::Intrinsics;
+use crate::frame::{Intrinsics, SparseDepth};
 
 /// Pyramid levels: the pose input resolution and two halvings (160×120 → 80×60 → 40×30).
 pub const LEVELS: usize = 3;
@@ -156,14 +156,25 @@ impl DirectAligner {
         for (((dst, r), g), b) in first.current.iter_mut().zip(r).zip(g).zip(b) {
             *dst = (r + g + b) * (1.0 / 3.0);
         }
-        halve_down(&mut self.levels, |l| &mut l.current, Zeros::AreValues);
+        for l in 1..self.levels.len() {
+            let (finer, coarser) = self.levels.split_at_mut(l);
+            let (Some(f), Some(c)) = (finer.last(), coarser.first_mut()) else { continue };
+            halve(&f.current, f.width, &mut c.current, c.width, c.height);
+        }
     }
 
     /// The current frame's depth (m, at `width`×`height`, any size), kept for the next frame.
+    /// Coarser levels take the mean of the valid depths under each pixel: the engine's own
+    /// sparse-depth reduction, so a missing depth is never averaged in as a zero.
     pub fn set_current_depth(&mut self, depth: &[f32], width: usize, height: usize) {
         let Some(first) = self.levels.first_mut() else { return };
         crate::preprocess::resample_plane(depth, width, height, &mut first.current_depth, first.width, first.height);
-        halve_down(&mut self.levels, |l| &mut l.current_depth, Zeros::AreMissing);
+        for l in 1..self.levels.len() {
+            let (finer, coarser) = self.levels.split_at_mut(l);
+            let (Some(f), Some(c)) = (finer.last(), coarser.first_mut()) else { continue };
+            let plane = SparseDepth::packed_f32(&f.current_depth, f.width as u32, f.height as u32);
+            crate::preprocess::sparse_depth_to_input(&plane, c.width, c.height, 1.0, &mut c.current_depth);
+        }
     }
 
     /// The current frame becomes the previous one (after [`Self::set_current_image`] and
@@ -235,14 +246,14 @@ impl DirectAligner {
         let refined = accumulate(finest, &kf, &cur_from_prev, false);
         let used = finest.used.max(1) as f32;
         let mean = |n: &Normal| if n.warped > 0 { n.cost / n.warped as f64 } else { f64::INFINITY };
-        let inliers = if refined.warped > 0 { refined.inliers as f32 / refined.warped as f32 } else { 0.0 };
+        let inlier_share = |n: &Normal| if n.warped > 0 { n.inliers as f32 / n.warped as f32 } else { 0.0 };
         let keep = refined.warped as f32 >= MIN_WARPED_SHARE * used
-            && inliers >= MIN_INLIER_SHARE
+            && inlier_share(&refined) >= MIN_INLIER_SHARE
             && mean(&refined) <= mean(&at_start);
         let (answer, stats) = if keep { (cur_from_prev, &refined) } else { (start, &at_start) };
         quality.refined = keep;
         quality.cost = if stats.warped > 0 { mean(stats) as f32 } else { 0.0 };
-        quality.inlier_share = if stats.warped > 0 { stats.inliers as f32 / stats.warped as f32 } else { 0.0 };
+        quality.inlier_share = inlier_share(stats);
         quality.warped_share = stats.warped as f32 / used;
         (answer.inverse(), quality)
     }
@@ -254,37 +265,14 @@ fn level_intrinsics(k: &Intrinsics, l: usize) -> [f32; 4] {
     [(k.fx_px * s) as f32, (k.fy_px * s) as f32, ((k.cx_px + 0.5) * s - 0.5) as f32, ((k.cy_px + 0.5) * s - 0.5) as f32]
 }
 
-/// What a 0 in a plane is: an intensity like any other, or a missing depth.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Zeros {
-    AreValues,
-    AreMissing,
-}
-
-/// Fills every coarser level's `plane` from the level above it by [`halve`].
-fn halve_down(levels: &mut [Level], plane: impl Fn(&mut Level) -> &mut Vec<f32>, zeros: Zeros) {
-    for l in 1..levels.len() {
-        let (finer, coarser) = levels.split_at_mut(l);
-        let (Some(f), Some(c)) = (finer.last_mut(), coarser.first_mut()) else { continue };
-        let (fw, cw, ch) = (f.width, c.width, c.height);
-        halve(plane(f), fw, plane(c), cw, ch, zeros);
-    }
-}
-
-/// 2×2 mean of `src` (width `src_w`) into `dst`; missing zeros are left out of the mean.
-fn halve(src: &[f32], src_w: usize, dst: &mut [f32], dst_w: usize, dst_h: usize, zeros: Zeros) {
+/// 2×2 mean of `src` (width `src_w`) into `dst` (`dst_w`×`dst_h`).
+fn halve(src: &[f32], src_w: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
     for (y, row) in dst.chunks_exact_mut(dst_w).take(dst_h).enumerate() {
         let top = src.get(2 * y * src_w..).unwrap_or(&[]);
         let bottom = src.get((2 * y + 1) * src_w..).unwrap_or(&[]);
         for (x, out) in row.iter_mut().enumerate() {
             let taps = [top.get(2 * x), top.get(2 * x + 1), bottom.get(2 * x), bottom.get(2 * x + 1)];
-            let (mut sum, mut n) = (0.0f32, 0u32);
-            for v in taps.into_iter().flatten() {
-                if *v != 0.0 || zeros == Zeros::AreValues {
-                    sum += v;
-                    n += 1;
-                }
-            }
+            let (sum, n) = taps.into_iter().flatten().fold((0.0f32, 0u32), |(s, n), v| (s + v, n + 1));
             *out = if n > 0 { sum / n as f32 } else { 0.0 };
         }
     }

@@ -339,10 +339,6 @@ impl Engine {
     /// Forgets the previous frame (e.g. after a camera gap): the next frame gets an
     /// identity relative pose and chains from the current world pose.
     pub fn drop_previous_frame(&mut self) {
-        self.forget_previous();
-    }
-
-    fn forget_previous(&mut self) {
         self.has_previous = false;
         self.last_motion = Isometry3::identity();
         if let Some(aligner) = self.aligner.as_mut() {
@@ -354,13 +350,13 @@ impl Engine {
     /// and its timestamp are forgotten — no pose across the switch, and the new stream's
     /// clock may start anywhere — while the trajectory and `seq` go on.
     pub fn begin_new_stream(&mut self) {
-        self.forget_previous();
+        self.drop_previous_frame();
         self.last_timestamp_us = None;
     }
 
     /// Starts over: previous frame and timestamps forgotten, trajectory back to its seed.
     pub fn reset(&mut self) {
-        self.forget_previous();
+        self.drop_previous_frame();
         self.last_timestamp_us = None;
         self.trajectory.reset();
         self.seq = 0;

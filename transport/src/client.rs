@@ -162,7 +162,7 @@ pub struct Client {
     frames: Publisher<Ipc, [u8], dfn_shm_frame_header>,
     frames_notifier: Notifier<Ipc>,
     results: ResultsPort,
-    _services: Services,
+    services: Services,
     _node: Node<Ipc>,
 }
 
@@ -296,7 +296,7 @@ impl Client {
             frames,
             frames_notifier,
             results,
-            _services: services,
+            services,
             _node: node,
         })
     }
@@ -394,6 +394,6 @@ impl Client {
     pub fn wait_result(&mut self, seq: u64, timeout: Duration) -> Result<ResultSample, ClientError> {
         let me = self.client_id;
         let got = self.results.wait_for(|h| h.client_id == me && h.frame_seq == seq, timeout, seq);
-        got.map_err(|e| gone_or(e, &self._services))
+        got.map_err(|e| gone_or(e, &self.services))
     }
 }

@@ -68,7 +68,7 @@ impl ResultsPort {
 pub struct Observer {
     // Field order = drop order: ports before the services and the node.
     results: ResultsPort,
-    _services: Services,
+    services: Services,
     _node: Node<Ipc>,
 }
 
@@ -91,7 +91,7 @@ impl Observer {
         if let Err(e) = notifier.notify_with_custom_event_id(EVENT_SUBSCRIBER_JOINED) {
             log::warn!("dfinenet observer: could not announce itself ({e:?}); history comes with the next frame");
         }
-        Ok(Self { results, _services: services, _node: node })
+        Ok(Self { results, services, _node: node })
     }
 
     /// The next result of any client (right after connecting: the last one published, if any),
@@ -102,7 +102,7 @@ impl Observer {
     /// runs), [`ClientError::Interrupted`], [`ClientError::Transport`].
     pub fn wait_next(&mut self, timeout: Duration) -> Result<ResultSample, ClientError> {
         let got = self.results.wait_for(|_| true, timeout, 0);
-        got.map_err(|e| gone_or(e, &self._services))
+        got.map_err(|e| gone_or(e, &self.services))
     }
 }
 
