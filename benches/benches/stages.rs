@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use criterion::{criterion_group, criterion_main, Criterion};
 use dfinenet_runtime::preprocess::{resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource};
-use dfinenet_tests::SyntheticFrame;
+use dfinenet_test_support::SyntheticFrame;
 
 // Engines reserve fixed memory by default (design §8).
 #[global_allocator]

@@ -6,13 +6,11 @@ use std::ffi::{c_char, c_void, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Duration;
 
-use dfinenet_transport::protocol::dfn_shm_result_header;
 use dfinenet_transport::{Client, ClientConfig, ClientError, FrameInfo, FrameSlot, ResultSample};
 
 use crate::handle::{create, destroy, with_handle, Guarded, VersionedConfig};
 use crate::message::{copy_last_error, Message};
-use crate::status::*;
-use crate::types::*;
+use dfinenet_abi::*;
 
 /// Opaque connection to `dfinenet-service`. Create with `dfn_client_new`, destroy with
 /// `dfn_client_free`. Use a handle from the thread that created it only (iceoryx2 ports are
@@ -124,19 +122,6 @@ pub(crate) fn result_view(r: &ResultSample) -> dfn_client_result {
     }
 }
 
-pub(crate) fn status_of_client(e: &ClientError) -> dfn_status {
-    match e {
-        ClientError::InvalidConfig(_) => DFN_STATUS_INVALID_ARGUMENT,
-        ClientError::Connect(_) => DFN_STATUS_SERVICE_UNAVAILABLE,
-        ClientError::Transport { .. } => DFN_STATUS_TRANSPORT,
-        ClientError::WrongLength { .. } => DFN_STATUS_FRAME_BUFFER,
-        ClientError::WrongDepthFormat { .. } => DFN_STATUS_INVALID_ARGUMENT,
-        ClientError::Timeout { .. } => DFN_STATUS_TIMEOUT,
-        ClientError::ServiceGone { .. } => DFN_STATUS_SERVICE_GONE,
-        ClientError::Interrupted { .. } => DFN_STATUS_INTERRUPTED,
-    }
-}
-
 impl Guarded for dfn_client {
     fn guard_state(&mut self) -> (&mut bool, &mut Message) {
         (&mut self.poisoned, &mut self.last_error)
@@ -172,7 +157,7 @@ pub(crate) fn call_order(what: &'static str) -> (dfn_status, Failure) {
 }
 
 pub(crate) fn client_failure(e: ClientError) -> (dfn_status, Failure) {
-    (status_of_client(&e), Failure::Client(e))
+    (e.status(), Failure::Client(e))
 }
 
 /// Fills `config` with defaults: ABI fields, service "dfinenet/default", 640×480, u16 depth.
@@ -235,7 +220,7 @@ pub unsafe extern "C" fn dfn_client_new(
                 .to_str()
                 .map_err(|_| (DFN_STATUS_INVALID_ARGUMENT, "config.service_name is not UTF-8".to_string()))?;
             let client = Client::connect(&ClientConfig::new(name, c.width, c.height, c.depth_format))
-                .map_err(|e| (status_of_client(&e), e.to_string()))?;
+                .map_err(|e| (e.status(), e.to_string()))?;
             Ok(dfn_client { client, slot: None, result: None, last_error: Message::new(), poisoned: false })
         })
     }

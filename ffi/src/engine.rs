@@ -4,13 +4,13 @@ use std::ffi::{c_char, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use dfinenet_runtime::{
-    DepthOut, DepthPixels, Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth,
+    DepthOut, DepthPixels, DepthPlaneError, Engine, EngineConfig, Frame, FrameGeometry, Intrinsics, ModelSource,
 };
 
 use crate::handle::{create, destroy, with_handle, Guarded, VersionedConfig};
 use crate::message::{copy_last_error, set_message, Message};
-use crate::status::*;
 use crate::types::*;
+use dfinenet_abi::*;
 
 /// Opaque engine handle. Create with `dfn_engine_new`, destroy with `dfn_engine_free`.
 /// One thread at a time may call functions on a handle.
@@ -70,10 +70,10 @@ pub unsafe extern "C" fn dfn_config_init(config: *mut dfn_config) -> dfn_status 
         depth_model_len: 0,
         pose_model_data: std::ptr::null(),
         pose_model_len: 0,
-        max_frame_gap_us: 1_000_000,
+        max_frame_gap_us: DFN_DEFAULT_MAX_FRAME_GAP_US,
         memory_budget_bytes: DFN_DEFAULT_MEMORY_BUDGET,
-        pin_workers: 1,
-        require_valid_depth: 1,
+        pin_workers: DFN_DEFAULT_PIN_WORKERS,
+        require_valid_depth: DFN_DEFAULT_REQUIRE_VALID_DEPTH,
         reserved: [0; 6],
     };
     // Guarded like every other entry point, although nothing here can panic.
@@ -156,7 +156,7 @@ pub unsafe extern "C" fn dfn_engine_new(
                     return Err((DFN_STATUS_INVALID_ARGUMENT, "memory_budget_bytes does not fit this platform".into()))
                 }
             };
-            let engine = Engine::new(config).map_err(|e| (status_of(&e), e.to_string()))?;
+            let engine = Engine::new(config).map_err(|e| (e.status(), e.to_string()))?;
             Ok(dfn_engine {
                 engine,
                 last_error: Message::new(),
@@ -231,35 +231,39 @@ unsafe fn frame_view<'a>(f: &dfn_frame) -> Result<Frame<'a>, (dfn_status, &'stat
     if f.depth.is_null() {
         return Err((DFN_STATUS_NULL_ARGUMENT, "frame.depth is NULL"));
     }
-    // Alignment first: even an unused misaligned slice would be undefined behaviour.
-    let align_ok = match f.depth_format {
-        DFN_DEPTH_U16 => f.depth.cast::<u16>().is_aligned(),
-        DFN_DEPTH_F32 => f.depth.cast::<f32>().is_aligned(),
-        _ => {
-            return Err((DFN_STATUS_INVALID_ARGUMENT, "frame.depth_format is neither DFN_DEPTH_U16 nor DFN_DEPTH_F32"))
-        }
-    };
-    if !align_ok {
+    let unknown_format = (DFN_STATUS_INVALID_ARGUMENT, "frame.depth_format is neither DFN_DEPTH_U16 nor DFN_DEPTH_F32");
+    let sample_bytes = DepthPixels::sample_bytes(f.depth_format).ok_or(unknown_format)?;
+    // Alignment before any slice exists: even an unused misaligned one would be undefined behaviour.
+    if !(f.depth as usize).is_multiple_of(sample_bytes) {
         return Err((DFN_STATUS_INVALID_ARGUMENT, "frame.depth is not aligned for its sample type"));
     }
-    // SAFETY: per the contract: rgb_len readable bytes.
-    let rgb = unsafe { std::slice::from_raw_parts(f.rgb, f.rgb_len) };
-    let pixels = if f.depth_format == DFN_DEPTH_U16 {
-        // SAFETY: per the contract, depth_len readable samples; aligned (checked above).
-        DepthPixels::U16 {
-            data: unsafe { std::slice::from_raw_parts(f.depth.cast::<u16>(), f.depth_len) },
-            scale: f.depth_scale,
-        }
-    } else {
-        // SAFETY: as above.
-        DepthPixels::F32Metres { data: unsafe { std::slice::from_raw_parts(f.depth.cast::<f32>(), f.depth_len) } }
+    // A length beyond isize::MAX bytes cannot be true of any buffer (and no slice may claim it).
+    let depth_bytes = f
+        .depth_len
+        .checked_mul(sample_bytes)
+        .filter(|&n| isize::try_from(n).is_ok())
+        .ok_or((DFN_STATUS_FRAME_BUFFER, "frame.depth_len is larger than any buffer can be"))?;
+    if isize::try_from(f.rgb_len).is_err() {
+        return Err((DFN_STATUS_FRAME_BUFFER, "frame.rgb_len is larger than any buffer can be"));
+    }
+    // SAFETY: per the contract, rgb_len readable bytes at rgb and depth_len readable samples
+    // (depth_bytes bytes) at depth.
+    let (rgb, depth) = unsafe {
+        (std::slice::from_raw_parts(f.rgb, f.rgb_len), std::slice::from_raw_parts(f.depth.cast::<u8>(), depth_bytes))
     };
-    Ok(Frame {
+    let pixels = DepthPixels::from_bytes(f.depth_format, depth, f.depth_scale).map_err(|e| match e {
+        DepthPlaneError::UnknownFormat(_) => unknown_format,
+        DepthPlaneError::Misaligned => (DFN_STATUS_INVALID_ARGUMENT, "frame.depth is not aligned for its sample type"),
+    })?;
+    let geometry = FrameGeometry {
         timestamp_us: f.timestamp_us,
-        rgb: RgbImage { data: rgb, width: f.width, height: f.height, stride_bytes: f.rgb_stride_bytes },
-        depth: SparseDepth { pixels, width: f.width, height: f.height, stride_px: f.depth_stride_px },
+        width: f.width,
+        height: f.height,
+        rgb_stride_bytes: f.rgb_stride_bytes,
+        depth_stride_px: f.depth_stride_px,
         intrinsics: Intrinsics { fx_px: f.fx_px, fy_px: f.fy_px, cx_px: f.cx_px, cy_px: f.cy_px },
-    })
+    };
+    Ok(Frame::from_planes(&geometry, rgb, pixels))
 }
 
 /// Runs both graphs on `frame`: depth into `depth_out`, poses and timings into `result`.
@@ -319,12 +323,12 @@ pub unsafe extern "C" fn dfn_engine_process(
                 (!out.sensor_res.is_null()).then(|| std::slice::from_raw_parts_mut(out.sensor_res, out.sensor_res_len));
             match h.engine.process(&view, &mut DepthOut { model_res, sensor_res }) {
                 Ok(r) => {
-                    result.write(c_frame_result(&r));
+                    result.write(r.to_c());
                     DFN_STATUS_OK
                 }
                 Err(e) => {
                     set_message(&mut h.last_error, format_args!("{e}"));
-                    status_of(&e)
+                    e.status()
                 }
             }
         })
@@ -410,7 +414,7 @@ mod tests {
     }
 
     fn fixture(name: &str) -> std::ffi::CString {
-        std::ffi::CString::new(dfinenet_tests::model(name).to_str().unwrap()).unwrap()
+        std::ffi::CString::new(dfinenet_test_support::model(name).to_str().unwrap()).unwrap()
     }
 
     #[test]

@@ -8,8 +8,7 @@ use std::fmt::Display;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use crate::message::{copy_message, set_message, Message};
-use crate::status::*;
-use crate::types::DFN_ABI_VERSION;
+use dfinenet_abi::*;
 
 /// A `#[repr(C)]` config struct that starts with `struct_size: u32, abi_version: u32`.
 pub(crate) trait VersionedConfig: Copy {

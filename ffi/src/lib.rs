@@ -22,8 +22,11 @@ pub use client::*;
 pub use engine::*;
 pub use memory::*;
 pub use observer::*;
-pub use status::*;
+pub use status::dfn_status_str;
 pub use types::*;
+// The vocabulary shared with shared memory and the runtime (statuses, formats, result structs,
+// flags, defaults): the C header takes it from dfinenet-abi; Rust users of this crate see it here.
+pub use dfinenet_abi::{defaults::*, result::*, shm::*, status::*};
 
 use std::ffi::c_char;
 
@@ -60,16 +63,6 @@ pub extern "C" fn dfn_abi_version() -> u32 {
 
 // The composite version is its parts.
 const _: () = assert!(DFN_VERSION_NUMBER == DFN_VERSION_MAJOR * 10_000 + DFN_VERSION_MINOR * 100 + DFN_VERSION_PATCH);
-
-// The C flag bits are the runtime's.
-const _: () = {
-    use dfinenet_runtime::FrameFlags as F;
-    assert!(DFN_FLAG_NO_PREVIOUS_FRAME == F::NO_PREVIOUS_FRAME);
-    assert!(DFN_FLAG_TIME_GAP == F::TIME_GAP);
-    assert!(DFN_FLAG_REJECTED_DEPTH == F::REJECTED_DEPTH);
-    assert!(DFN_FLAG_NO_VALID_DEPTH == F::NO_VALID_DEPTH);
-    assert!(DFN_FLAG_POSE_NOT_REFINED == F::POSE_NOT_REFINED);
-};
 
 #[cfg(test)]
 mod tests {

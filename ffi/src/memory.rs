@@ -2,8 +2,8 @@
 
 use std::panic::catch_unwind;
 
-use crate::status::{dfn_status, DFN_STATUS_NULL_ARGUMENT, DFN_STATUS_OK, DFN_STATUS_PANIC};
 use crate::types::dfn_memory_stats;
+use dfinenet_abi::{dfn_status, DFN_STATUS_NULL_ARGUMENT, DFN_STATUS_OK, DFN_STATUS_PANIC};
 
 /// Copies the fixed-memory pool's footprint into `*out`: bytes reserved, high-water mark,
 /// in use, allocations served and overflowed. Callable any time, with or without an engine.

@@ -4,8 +4,7 @@
 use std::ffi::c_char;
 use std::fmt::Write as _;
 
-use crate::status::{dfn_status, DFN_STATUS_BUFFER_TOO_SMALL, DFN_STATUS_OK};
-use crate::types::DFN_ERROR_MAX_LEN;
+use dfinenet_abi::{dfn_status, DFN_ERROR_MAX_LEN, DFN_STATUS_BUFFER_TOO_SMALL, DFN_STATUS_OK};
 
 /// The message a handle keeps of its last failed call.
 pub(crate) type Message = heapless::String<{ DFN_ERROR_MAX_LEN - 1 }>;

@@ -8,10 +8,10 @@ use std::time::Duration;
 
 use dfinenet_transport::{Observer, ResultSample};
 
-use crate::client::{call_order, client_failure, dfn_client_result, require, result_view, status_of_client};
+use crate::client::{call_order, client_failure, dfn_client_result, require, result_view};
 use crate::handle::{create_handle, destroy, with_handle, Guarded};
 use crate::message::{copy_last_error, Message};
-use crate::status::*;
+use dfinenet_abi::*;
 
 /// Opaque results-only subscriber of `dfinenet-service` (a planner, a recorder). Create with
 /// `dfn_observer_new`, destroy with `dfn_observer_free`; use from the creating thread only.
@@ -56,7 +56,7 @@ pub unsafe extern "C" fn dfn_observer_new(
             let name = CStr::from_ptr(service_name)
                 .to_str()
                 .map_err(|_| (DFN_STATUS_INVALID_ARGUMENT, "service_name is not UTF-8".to_string()))?;
-            let observer = Observer::connect(name).map_err(|e| (status_of_client(&e), e.to_string()))?;
+            let observer = Observer::connect(name).map_err(|e| (e.status(), e.to_string()))?;
             Ok(dfn_observer { observer, result: None, last_error: Message::new(), poisoned: false })
         })
     }

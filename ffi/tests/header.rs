@@ -1,5 +1,5 @@
 //! include/dfinenet.h is what cbindgen makes of ffi/src today: regenerate and compare.
-//! `DFN_BLESS=1 cargo test -p dfinenet-ffi --test header` rewrites it.
+//! `DFN_BLESS=1 cargo test --workspace --locked --test header` rewrites it.
 
 use std::path::Path;
 
@@ -16,6 +16,6 @@ fn header_is_up_to_date() {
     let committed = std::fs::read(&header).unwrap_or_default();
     assert!(
         committed == generated,
-        "include/dfinenet.h is stale: regenerate with DFN_BLESS=1 cargo test -p dfinenet-ffi --test header"
+        "include/dfinenet.h is stale: regenerate with DFN_BLESS=1 cargo test --workspace --locked --test header"
     );
 }

@@ -51,13 +51,13 @@ const NEGLIGIBLE_STEP: f64 = 1e-6;
 pub enum AlignStart {
     /// Not run (no previous frame, refinement off).
     #[default]
-    None = 0,
+    None = dfinenet_abi::DFN_REFINE_START_NONE as u8,
     /// The pose graph's estimate.
-    Network = 1,
+    Network = dfinenet_abi::DFN_REFINE_START_NETWORK as u8,
     /// The constant-velocity prior: the previous frame's motion again.
-    ConstantVelocity = 2,
+    ConstantVelocity = dfinenet_abi::DFN_REFINE_START_CONSTANT_VELOCITY as u8,
     /// No motion.
-    Identity = 3,
+    Identity = dfinenet_abi::DFN_REFINE_START_IDENTITY as u8,
 }
 
 /// How the refinement of one frame went.

@@ -2,6 +2,7 @@
 
 use std::time::{Duration, Instant};
 
+use dfinenet_abi as abi;
 use nalgebra::Isometry3;
 
 use crate::align::{AlignQuality, DirectAligner};
@@ -46,15 +47,16 @@ pub struct EngineConfig {
 }
 
 impl EngineConfig {
-    /// Defaults: pinned workers, a 1 s gap limit, valid depth required, world = first camera,
-    /// fixed memory with [`memory::DEFAULT_BUDGET_BYTES`], 3 warm-up frames.
+    /// Defaults (`dfinenet_abi::defaults`, the same as the C ABI's and the service's): pinned
+    /// workers, a 1 s gap limit, valid depth required, fixed memory with
+    /// [`memory::DEFAULT_BUDGET_BYTES`]; world = first camera, 3 warm-up frames, refinement on.
     pub fn new(depth_model: ModelSource, pose_model: ModelSource) -> Self {
         Self {
             depth_model,
             pose_model,
-            pin_workers: true,
-            max_frame_gap_us: Some(1_000_000),
-            require_valid_depth: true,
+            pin_workers: abi::DFN_DEFAULT_PIN_WORKERS != 0,
+            max_frame_gap_us: Some(abi::DFN_DEFAULT_MAX_FRAME_GAP_US),
+            require_valid_depth: abi::DFN_DEFAULT_REQUIRE_VALID_DEPTH != 0,
             world_from_first: Isometry3::identity(),
             memory_budget_bytes: Some(memory::DEFAULT_BUDGET_BYTES),
             warmup_frames: 3,
@@ -72,23 +74,23 @@ pub struct DepthOut<'a> {
     pub sensor_res: Option<&'a mut [f32]>,
 }
 
-/// Facts about a processed frame, as bits (stable values: the C ABI exposes them).
+/// Facts about a processed frame, as bits: the C ABI's `DFN_FLAG_*` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct FrameFlags(pub u32);
 
 impl FrameFlags {
     /// No previous frame (first frame, after a reset or a drop): relative pose is identity.
-    pub const NO_PREVIOUS_FRAME: u32 = 1 << 0;
+    pub const NO_PREVIOUS_FRAME: u32 = abi::DFN_FLAG_NO_PREVIOUS_FRAME;
     /// The previous frame was dropped because of a time gap above `max_frame_gap_us`.
-    pub const TIME_GAP: u32 = 1 << 1;
+    pub const TIME_GAP: u32 = abi::DFN_FLAG_TIME_GAP;
     /// Some depth samples were NaN, ±inf or negative and were treated as missing.
-    pub const REJECTED_DEPTH: u32 = 1 << 2;
+    pub const REJECTED_DEPTH: u32 = abi::DFN_FLAG_REJECTED_DEPTH;
     /// No valid depth sample: depth comes from RGB alone (only when allowed by config).
-    pub const NO_VALID_DEPTH: u32 = 1 << 3;
+    pub const NO_VALID_DEPTH: u32 = abi::DFN_FLAG_NO_VALID_DEPTH;
     /// The pose refinement ran but did not improve on its start (too few pixels warped, or a
     /// higher cost): the pose is that start — the pose graph's estimate, the constant-velocity
     /// prior or no motion, see [`FrameResult::pose_refine`].
-    pub const POSE_NOT_REFINED: u32 = 1 << 4;
+    pub const POSE_NOT_REFINED: u32 = abi::DFN_FLAG_POSE_NOT_REFINED;
 
     /// Whether `bit` is set.
     pub fn contains(self, bit: u32) -> bool {
@@ -144,6 +146,32 @@ pub struct FrameResult {
     pub threads: FrameThreads,
     /// How the pose refinement went (its `start` is `None` when it did not run).
     pub pose_refine: AlignQuality,
+}
+
+/// What [`Engine::admit`] decided about a frame.
+struct Admission {
+    /// `FrameFlags` bits so far (the refinement may add one).
+    flags: u32,
+    /// Whether the previous frame is used (none, or dropped for a time gap).
+    use_previous: bool,
+    valid_depth_px: u32,
+    rejected_depth_px: u32,
+}
+
+/// What [`Engine::prepare_and_start`] started, with its failures kept for
+/// [`Engine::collect`]; `pose` is `None` when the pose graph had nothing to run on.
+struct Started {
+    depth: Result<(), EngineError>,
+    pose: Option<Result<(), EngineError>>,
+    model_valid_depth_px: u32,
+}
+
+/// What both graphs gave back.
+struct Graphs {
+    depth_graph: Duration,
+    pose_graph: Duration,
+    pose_vec6: [f32; 6],
+    threads: FrameThreads,
 }
 
 /// A graph runner is the job its worker runs.
@@ -370,8 +398,14 @@ impl Engine {
     /// Runs both graphs on `frame`; writes depth into `out` and returns the poses.
     ///
     /// Real time: no call into the system allocator with fixed memory (none in our code
-    /// either way), no thread creation; blocks until both workers are done. On any error the engine's state (previous frame, trajectory,
-    /// timestamps) is exactly as before the call, and the next good frame is processed.
+    /// either way), no thread creation; blocks until both workers are done. On any error the
+    /// engine's state (previous frame, trajectory, timestamps) is exactly as before the call,
+    /// and the next good frame is processed.
+    ///
+    /// The phases, each its own method: [`admit`](Self::admit) (every check, no state
+    /// touched), [`prepare_and_start`](Self::prepare_and_start) (inputs, both workers started),
+    /// [`collect`](Self::collect) (both workers joined), [`depth_and_pose`](Self::depth_and_pose)
+    /// (depth out, pose refined), [`commit`](Self::commit) (the only state change).
     ///
     /// # Errors
     /// [`EngineError::Frame`] for a frame or buffer that breaks a rule (each rule has its
@@ -383,6 +417,46 @@ impl Engine {
         let caller = Snapshot::now();
         let _fixed_memory = self.fixed_memory.then(memory::FixedScope::enter);
         let overflows_before = memory::overflow_count();
+        let mut admission = self.admit(frame, out)?;
+        let started = self.prepare_and_start(frame, &admission);
+        let preprocessed = Instant::now();
+        let model_valid_depth_px = started.model_valid_depth_px;
+        let mut graphs = self.collect(started)?;
+        let collected = Instant::now();
+        let (prev_from_current, pose_refine, pose_refine_time) =
+            self.depth_and_pose(frame, out, &mut admission, &graphs.pose_vec6)?;
+        // A frame that needed more than the fixed arena fails loudly (design §8).
+        self.check_fixed_memory("a frame", overflows_before)?;
+        let world_from_current = self.commit(frame, &prev_from_current);
+        graphs.threads.caller = caller.since();
+        let end = Instant::now();
+        Ok(FrameResult {
+            seq: self.seq,
+            timestamp_us: frame.timestamp_us,
+            prev_from_current,
+            world_from_current,
+            pose_vec6: graphs.pose_vec6,
+            flags: FrameFlags(admission.flags),
+            timings: StageTimings {
+                preprocess: preprocessed - start,
+                depth_graph: graphs.depth_graph,
+                pose_graph: graphs.pose_graph,
+                postprocess: end - collected,
+                pose_refine: pose_refine_time,
+                total: end - start,
+            },
+            valid_depth_px: admission.valid_depth_px,
+            rejected_depth_px: admission.rejected_depth_px,
+            model_valid_depth_px,
+            model_intrinsics: frame.intrinsics.scaled(frame.size(), self.metadata.depth_size),
+            threads: graphs.threads,
+            pose_refine,
+        })
+    }
+
+    /// Phase 1: every check of the frame, the outputs and the engine's state, and what follows
+    /// from them (flags, whether the previous frame is used). Changes nothing.
+    fn admit(&self, frame: &Frame<'_>, out: &DepthOut<'_>) -> Result<Admission, EngineError> {
         if self.poisoned {
             return Err(EngineError::Poisoned);
         }
@@ -414,26 +488,31 @@ impl Engine {
         if !use_previous {
             flags |= FrameFlags::NO_PREVIOUS_FRAME;
         }
+        Ok(Admission { flags, use_previous, valid_depth_px, rejected_depth_px })
+    }
 
-        // Depth inputs, then start the depth graph; the pose inputs are prepared while it runs.
+    /// Phase 2: the depth graph's inputs, then the depth worker started; the pose inputs are
+    /// prepared while it runs, then the pose worker started (when there is a previous frame).
+    /// Failures are kept, not returned: [`collect`](Self::collect) must join whatever started.
+    fn prepare_and_start(&mut self, frame: &Frame<'_>, admission: &Admission) -> Started {
         let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
         let input_scale = self.metadata.input_scale;
         let mut model_valid_depth_px = 0;
-        let depth_started = self.depth.job_mut().and_then(|job| {
+        let depth = self.depth.job_mut().and_then(|job| {
             job.0.with_input_mut(0, |rgb| preprocess::rgb_to_normalised_chw(&frame.rgb, dw, dh, rgb))?;
             model_valid_depth_px = job.0.with_input_mut(1, |sparse| {
                 preprocess::sparse_depth_to_input(&frame.depth, dw, dh, input_scale, sparse)
             })?;
             Ok(())
         });
-        let depth_started = depth_started.and_then(|()| self.depth.start());
+        let depth = depth.and_then(|()| self.depth.start());
 
         let (pw, ph) = (self.metadata.pose_size.0 as usize, self.metadata.pose_size.1 as usize);
         preprocess::rgb_to_normalised_chw(&frame.rgb, pw, ph, &mut self.pose_current);
         if let Some(aligner) = self.aligner.as_mut() {
             aligner.set_current_image(&self.pose_current);
         }
-        let pose_started = if use_previous {
+        let pose = admission.use_previous.then(|| {
             let (current, previous) = (&self.pose_current, &self.pose_previous);
             let filled = self.pose.job_mut().and_then(|job| {
                 job.0.with_input_mut(0, |frames| {
@@ -443,16 +522,16 @@ impl Engine {
                     }
                 })
             });
-            Some(filled.and_then(|()| self.pose.start()))
-        } else {
-            None
-        };
-        let preprocessed = Instant::now();
+            filled.and_then(|()| self.pose.start())
+        });
+        Started { depth, pose, model_valid_depth_px }
+    }
 
-        // Collect whatever was started, before looking at any error, so no job is lost.
-        let depth_done = depth_started.and_then(|()| self.depth.finish());
-        let pose_done = pose_started.map(|started| started.and_then(|()| self.pose.finish()));
-        let collected = Instant::now();
+    /// Phase 3: joins whatever [`prepare_and_start`](Self::prepare_and_start) started —
+    /// before looking at any error, so no job is left running — and reads the pose vector.
+    fn collect(&mut self, started: Started) -> Result<Graphs, EngineError> {
+        let depth_done = started.depth.and_then(|()| self.depth.finish());
+        let pose_done = started.pose.map(|s| s.and_then(|()| self.pose.finish()));
         let mut threads = FrameThreads::default();
         let depth_graph = match depth_done {
             Ok((elapsed, counters)) => {
@@ -480,8 +559,21 @@ impl Engine {
                 elapsed
             }
         };
+        Ok(Graphs { depth_graph, pose_graph, pose_vec6, threads })
+    }
 
-        // Depth out.
+    /// Phase 4: depth copied (and resampled to sensor resolution) into `out`; the pose graph's
+    /// estimate refined by direct alignment when there is a previous frame. Returns
+    /// `T_prev←cur`, how the refinement went and its time. The aligner's new frame is staged,
+    /// not yet committed.
+    fn depth_and_pose(
+        &mut self,
+        frame: &Frame<'_>,
+        out: &mut DepthOut<'_>,
+        admission: &mut Admission,
+        pose_vec6: &[f32; 6],
+    ) -> Result<(Isometry3<f64>, AlignQuality, Duration), EngineError> {
+        let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
         let depth = self.depth.job_mut()?.0.output();
         for (dst, src) in out.model_res.iter_mut().zip(depth) {
             *dst = *src;
@@ -491,61 +583,36 @@ impl Engine {
             preprocess::resample_plane(depth, dw, dh, sensor, sw, sh);
         }
 
-        // Pose: the graph's estimate, refined by direct alignment when there is a previous frame.
-        let network = if use_previous { isometry_from_vec6(&pose_vec6) } else { Isometry3::identity() };
+        let network = if admission.use_previous { isometry_from_vec6(pose_vec6) } else { Isometry3::identity() };
         let refine_started = Instant::now();
-        let mut pose_refine = AlignQuality::default();
+        let mut quality = AlignQuality::default();
         let mut prev_from_current = network;
         if let Some(aligner) = self.aligner.as_mut() {
-            if use_previous && aligner.has_previous() {
+            if admission.use_previous && aligner.has_previous() {
                 let k = frame.intrinsics.scaled(frame.size(), self.metadata.pose_size);
-                (prev_from_current, pose_refine) = aligner.align(&k, &network, &self.last_motion);
-                if !pose_refine.refined {
-                    flags |= FrameFlags::POSE_NOT_REFINED;
+                (prev_from_current, quality) = aligner.align(&k, &network, &self.last_motion);
+                if !quality.refined {
+                    admission.flags |= FrameFlags::POSE_NOT_REFINED;
                 }
             }
             aligner.set_current_depth(depth, dw, dh);
         }
-        let pose_refine_time = refine_started.elapsed();
+        Ok((prev_from_current, quality, refine_started.elapsed()))
+    }
 
-        // A frame that needed more than the fixed arena fails loudly (design §8).
-        self.check_fixed_memory("a frame", overflows_before)?;
-
-        // Commit: only now does the engine state change.
+    /// Phase 5, the only one that changes the engine's state: this frame becomes the previous
+    /// one, its motion the next prior, the trajectory grows. Returns `T_world←cur`.
+    fn commit(&mut self, frame: &Frame<'_>, prev_from_current: &Isometry3<f64>) -> Isometry3<f64> {
         if let Some(aligner) = self.aligner.as_mut() {
             aligner.commit();
         }
-        self.last_motion = prev_from_current;
-        let world_from_current = self.trajectory.push(&prev_from_current);
+        self.last_motion = *prev_from_current;
+        let world_from_current = self.trajectory.push(prev_from_current);
         std::mem::swap(&mut self.pose_current, &mut self.pose_previous);
         self.has_previous = true;
         self.last_timestamp_us = Some(frame.timestamp_us);
         self.seq += 1;
-
-        threads.caller = caller.since();
-        let end = Instant::now();
-        Ok(FrameResult {
-            seq: self.seq,
-            timestamp_us: frame.timestamp_us,
-            prev_from_current,
-            world_from_current,
-            pose_vec6,
-            flags: FrameFlags(flags),
-            timings: StageTimings {
-                preprocess: preprocessed - start,
-                depth_graph,
-                pose_graph,
-                postprocess: end - collected,
-                pose_refine: pose_refine_time,
-                total: end - start,
-            },
-            valid_depth_px,
-            rejected_depth_px,
-            model_valid_depth_px,
-            model_intrinsics: frame.intrinsics.scaled(frame.size(), self.metadata.depth_size),
-            threads,
-            pose_refine,
-        })
+        world_from_current
     }
 
     fn check_outputs(&self, frame: &Frame<'_>, out: &DepthOut<'_>) -> Result<(), FrameError> {

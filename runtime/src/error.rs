@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+use dfinenet_abi::status::*;
+
 use crate::frame::Intrinsics;
 
 /// Which of the two graphs an error is about.
@@ -237,4 +239,34 @@ pub enum EngineError {
         /// OS error.
         source: std::io::Error,
     },
+}
+
+impl EngineError {
+    /// The `dfn_status` the C ABI and the service answer this error with.
+    pub fn status(&self) -> dfn_status {
+        match self {
+            Self::Model(ModelError::Io { .. }) => DFN_STATUS_MODEL_IO,
+            Self::Model(ModelError::Contract { .. } | ModelError::Mismatch { .. }) => DFN_STATUS_MODEL_CONTRACT,
+            Self::Model(ModelError::Empty { .. } | ModelError::Decode { .. } | ModelError::Tract { .. }) => {
+                DFN_STATUS_MODEL_INVALID
+            }
+            Self::Frame(f) => match f {
+                FrameError::ZeroDimension { .. } | FrameError::TooLarge { .. } => DFN_STATUS_FRAME_SIZE,
+                FrameError::StrideTooSmall { .. } => DFN_STATUS_FRAME_STRIDE,
+                FrameError::BufferTooSmall { .. } => DFN_STATUS_FRAME_BUFFER,
+                FrameError::BadDepthScale { .. } => DFN_STATUS_DEPTH_SCALE,
+                FrameError::DepthSizeMismatch { .. } => DFN_STATUS_DEPTH_SIZE_MISMATCH,
+                FrameError::IntrinsicsDoNotFit { .. } => DFN_STATUS_INTRINSICS,
+                FrameError::TimestampNotIncreasing { .. } => DFN_STATUS_TIMESTAMP,
+                FrameError::NoValidDepth { .. } => DFN_STATUS_NO_VALID_DEPTH,
+                FrameError::OutputSize { .. } => DFN_STATUS_OUTPUT_SIZE,
+            },
+            Self::Inference { .. } => DFN_STATUS_INFERENCE,
+            Self::Spawn { .. } => DFN_STATUS_THREAD,
+            Self::FixedMemory(_) => DFN_STATUS_FIXED_MEMORY,
+            Self::FixedMemoryExhausted { .. } => DFN_STATUS_OUT_OF_FIXED_MEMORY,
+            Self::WorkerPanicked { .. } => DFN_STATUS_PANIC,
+            Self::Poisoned => DFN_STATUS_POISONED,
+        }
+    }
 }

@@ -3,6 +3,8 @@
 //! Every field carries its unit. A frame borrows the caller's memory (a camera DMA
 //! buffer, an iceoryx2 sample); nothing is copied before preprocessing.
 
+use dfinenet_abi::{DFN_DEPTH_F32, DFN_DEPTH_U16};
+
 use crate::error::FrameError;
 
 /// Pinhole intrinsics in pixels of the image they belong to (design §5).
@@ -168,6 +170,74 @@ impl<'a> SparseDepth<'a> {
     }
 }
 
+/// Why the bytes of a depth plane cannot be read as samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DepthPlaneError {
+    /// The format is neither `DFN_DEPTH_U16` nor `DFN_DEPTH_F32`.
+    UnknownFormat(u32),
+    /// The plane does not start on a sample boundary (2 bytes for u16, 4 for f32).
+    Misaligned,
+}
+
+impl<'a> DepthPixels<'a> {
+    /// The whole samples in `bytes`, read in place as `format` (`DFN_DEPTH_U16`, with `scale`
+    /// raw units per metre, or `DFN_DEPTH_F32`) — how the C ABI and the service read a depth
+    /// plane they were handed as memory.
+    ///
+    /// # Errors
+    /// [`DepthPlaneError`]: an unknown format, or a plane that is not aligned to its sample type.
+    pub fn from_bytes(format: u32, bytes: &'a [u8], scale: f32) -> Result<Self, DepthPlaneError> {
+        match format {
+            DFN_DEPTH_U16 => {
+                // SAFETY: any two bytes are a valid u16; align_to splits off a misaligned prefix.
+                let (head, data, _) = unsafe { bytes.align_to::<u16>() };
+                if head.is_empty() {
+                    Ok(Self::U16 { data, scale })
+                } else {
+                    Err(DepthPlaneError::Misaligned)
+                }
+            }
+            DFN_DEPTH_F32 => {
+                // SAFETY: any four bytes are a valid f32 (NaN included: the engine rejects those).
+                let (head, data, _) = unsafe { bytes.align_to::<f32>() };
+                if head.is_empty() {
+                    Ok(Self::F32Metres { data })
+                } else {
+                    Err(DepthPlaneError::Misaligned)
+                }
+            }
+            other => Err(DepthPlaneError::UnknownFormat(other)),
+        }
+    }
+
+    /// Bytes per sample of `format`, or `None` for an unknown one.
+    pub fn sample_bytes(format: u32) -> Option<usize> {
+        match format {
+            DFN_DEPTH_U16 => Some(2),
+            DFN_DEPTH_F32 => Some(4),
+            _ => None,
+        }
+    }
+}
+
+/// What a C caller's `dfn_frame` or a shared-memory frame header says about a frame besides
+/// its two planes: geometry, capture time and intrinsics. The engine checks all of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameGeometry {
+    /// Capture time, µs on a monotonic clock.
+    pub timestamp_us: u64,
+    /// Image width, pixels (RGB and depth).
+    pub width: u32,
+    /// Image height, pixels (RGB and depth).
+    pub height: u32,
+    /// Distance between RGB row starts, bytes.
+    pub rgb_stride_bytes: usize,
+    /// Distance between depth row starts, samples.
+    pub depth_stride_px: usize,
+    /// Intrinsics of the image, pixels.
+    pub intrinsics: Intrinsics,
+}
+
 /// One camera frame: image, registered sparse depth, capture time and intrinsics.
 #[derive(Debug, Clone, Copy)]
 pub struct Frame<'a> {
@@ -179,6 +249,20 @@ pub struct Frame<'a> {
     pub depth: SparseDepth<'a>,
     /// Intrinsics of `rgb`, pixels.
     pub intrinsics: Intrinsics,
+}
+
+impl<'a> Frame<'a> {
+    /// The frame made of `rgb` and `depth` as `geometry` describes them: the one builder
+    /// of the C ABI and the service, so both hand the engine the same thing for the same input.
+    pub fn from_planes(geometry: &FrameGeometry, rgb: &'a [u8], depth: DepthPixels<'a>) -> Self {
+        let g = geometry;
+        Frame {
+            timestamp_us: g.timestamp_us,
+            rgb: RgbImage { data: rgb, width: g.width, height: g.height, stride_bytes: g.rgb_stride_bytes },
+            depth: SparseDepth { pixels: depth, width: g.width, height: g.height, stride_px: g.depth_stride_px },
+            intrinsics: g.intrinsics,
+        }
+    }
 }
 
 impl Frame<'_> {

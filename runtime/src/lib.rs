@@ -2,7 +2,7 @@
 //!
 //! The DFineNet inference engine (Zhang et al., 2019): dense depth in metres and camera
 //! ego-motion from an RGB image plus sparse, noisy depth (LiDAR, ToF, stereo), running two
-//! ONNX graphs with tract. See `design.md` §3–§5 for the data flow, the model contract,
+//! ONNX graphs with tract. See docs/design.md §3–§5 for the data flow, the model contract,
 //! units and the pose convention.
 //!
 //! By default an engine reserves fixed memory at init (design §8): the binary installs
@@ -34,6 +34,7 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
 
 pub mod align;
+mod c_result;
 pub mod contract;
 mod engine;
 mod error;
@@ -46,9 +47,12 @@ pub mod profile;
 mod thread_stats;
 mod worker;
 
+pub use dfinenet_abi as abi;
 pub use engine::{DepthOut, Engine, EngineConfig, FrameFlags, FrameResult, StageTimings};
 pub use error::{EngineError, FrameError, GraphKind, ModelError};
-pub use frame::{DepthPixels, Frame, Intrinsics, RgbImage, SparseDepth, MAX_SENSOR_SIDE_PX};
+pub use frame::{
+    DepthPixels, DepthPlaneError, Frame, FrameGeometry, Intrinsics, RgbImage, SparseDepth, MAX_SENSOR_SIDE_PX,
+};
 pub use model::ModelSource;
 pub use nalgebra;
 pub use thread_stats::{FrameThreads, ThreadCounters};

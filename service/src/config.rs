@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use dfinenet_transport::services::Capacity;
 use serde::{Deserialize, Serialize};
 
 /// The service's configuration.
@@ -52,15 +53,15 @@ impl Default for ServiceConfig {
             pose_model: None,
             max_width: 1280,
             max_height: 720,
-            max_clients: 4,
-            max_result_subscribers: 8,
-            pin_workers: true,
+            max_clients: Capacity::default().max_clients,
+            max_result_subscribers: Capacity::default().max_result_subscribers,
+            pin_workers: dfinenet_abi::DFN_DEFAULT_PIN_WORKERS != 0,
             service_cpu: None,
             realtime_priority: None,
             latency_budget_ms: 40.0,
-            memory_budget_mib: dfinenet_runtime::memory::DEFAULT_BUDGET_BYTES >> 20,
-            require_valid_depth: true,
-            max_frame_gap_ms: 1_000,
+            memory_budget_mib: (dfinenet_abi::DFN_DEFAULT_MEMORY_BUDGET >> 20) as usize,
+            require_valid_depth: dfinenet_abi::DFN_DEFAULT_REQUIRE_VALID_DEPTH != 0,
+            max_frame_gap_ms: dfinenet_abi::DFN_DEFAULT_MAX_FRAME_GAP_US / 1_000,
             stats_interval_s: 10.0,
             log_level: "info".to_string(),
         }

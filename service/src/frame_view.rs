@@ -2,11 +2,11 @@
 //! against the sample it came with, then the planes are borrowed from shared memory (no copy).
 //! The engine checks the rest (strides, buffer lengths, intrinsics, depth values).
 
-use dfinenet_ffi::{dfn_status, DFN_STATUS_FRAME_BUFFER, DFN_STATUS_FRAME_SIZE, DFN_STATUS_PROTOCOL};
-use dfinenet_runtime::{DepthPixels, Frame, Intrinsics, RgbImage, SparseDepth};
-use dfinenet_transport::protocol::{
-    dfn_shm_frame_header, DFN_DEPTH_F32, DFN_DEPTH_U16, DFN_RGB8, DFN_SHM_PROTOCOL_VERSION,
+use dfinenet_abi::{
+    dfn_shm_frame_header, dfn_status, DFN_RGB8, DFN_SHM_PROTOCOL_VERSION, DFN_STATUS_FRAME_BUFFER,
+    DFN_STATUS_FRAME_SIZE, DFN_STATUS_PROTOCOL,
 };
+use dfinenet_runtime::{DepthPixels, DepthPlaneError, Frame, FrameGeometry, Intrinsics};
 
 /// Why a frame sample cannot be read: its status and a static reason.
 pub type Refusal = (dfn_status, &'static str);
@@ -47,40 +47,29 @@ pub fn frame_in<'a>(h: &dfn_shm_frame_header, payload: &'a [u8], limits: Limits)
         .ok_or((DFN_STATUS_FRAME_BUFFER, "payload_len_bytes is larger than the sample"))?;
     let rgb = region(payload, h.rgb_offset_bytes, end, "rgb_offset_bytes lies outside the payload")?;
     let depth = region(payload, h.depth_offset_bytes, end, "depth_offset_bytes lies outside the payload")?;
-    let stride_px = usize::try_from(h.depth_stride_px).map_err(|_| (DFN_STATUS_FRAME_BUFFER, "depth_stride_px"))?;
-    let pixels = match h.depth_format {
-        DFN_DEPTH_U16 => {
-            // SAFETY: any two bytes are a valid u16; align_to splits off a misaligned prefix.
-            let (head, samples, _) = unsafe { depth.align_to::<u16>() };
-            if !head.is_empty() {
-                return Err((DFN_STATUS_PROTOCOL, "depth_offset_bytes is not aligned to uint16_t"));
-            }
-            DepthPixels::U16 { data: samples, scale: h.depth_scale }
+    let pixels = DepthPixels::from_bytes(h.depth_format, depth, h.depth_scale).map_err(|e| match e {
+        DepthPlaneError::UnknownFormat(_) => {
+            (DFN_STATUS_PROTOCOL, "depth_format is neither DFN_DEPTH_U16 nor DFN_DEPTH_F32")
         }
-        DFN_DEPTH_F32 => {
-            // SAFETY: any four bytes are a valid f32 (NaN included: the engine rejects those).
-            let (head, samples, _) = unsafe { depth.align_to::<f32>() };
-            if !head.is_empty() {
-                return Err((DFN_STATUS_PROTOCOL, "depth_offset_bytes is not aligned to float"));
-            }
-            DepthPixels::F32Metres { data: samples }
-        }
-        _ => return Err((DFN_STATUS_PROTOCOL, "depth_format is neither DFN_DEPTH_U16 nor DFN_DEPTH_F32")),
-    };
-    let stride_bytes =
-        usize::try_from(h.rgb_stride_bytes).map_err(|_| (DFN_STATUS_FRAME_BUFFER, "rgb_stride_bytes"))?;
-    Ok(Frame {
+        DepthPlaneError::Misaligned => (DFN_STATUS_PROTOCOL, "depth_offset_bytes is not aligned to its sample type"),
+    })?;
+    let stride = |v: u64, what| usize::try_from(v).map_err(|_| (DFN_STATUS_FRAME_BUFFER, what));
+    let geometry = FrameGeometry {
         timestamp_us: h.timestamp_us,
-        rgb: RgbImage { data: rgb, width: h.width, height: h.height, stride_bytes },
-        depth: SparseDepth { pixels, width: h.width, height: h.height, stride_px },
+        width: h.width,
+        height: h.height,
+        rgb_stride_bytes: stride(h.rgb_stride_bytes, "rgb_stride_bytes")?,
+        depth_stride_px: stride(h.depth_stride_px, "depth_stride_px")?,
         intrinsics: Intrinsics { fx_px: h.fx_px, fy_px: h.fy_px, cx_px: h.cx_px, cy_px: h.cy_px },
-    })
+    };
+    Ok(Frame::from_planes(&geometry, rgb, pixels))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dfinenet_transport::protocol::FrameLayout;
+    use dfinenet_abi::{FrameLayout, DFN_DEPTH_F32, DFN_DEPTH_U16};
+    use dfinenet_runtime::DepthPixels;
 
     fn header(l: &FrameLayout) -> dfn_shm_frame_header {
         dfn_shm_frame_header {

@@ -1,34 +1,26 @@
 //! The service loop: wait on the frames listener, run the engine on each received sample in
 //! place, write depth + poses + status + timings into a loaned result sample, publish, notify.
 //!
+//! The iceoryx2 side (ports, QoS, pre-faulting) is `dfinenet_transport::ServicePorts`; this
+//! file keeps the loop, the engine and the counters.
+//!
 //! Real time (design §8): everything is created in [`Server::new`] — engine, ports, the
 //! result pool (pre-faulted: every page mapped), one warm-up loan — and [`Server::serve`] runs
 //! inside a [`FixedScope`], so what iceoryx2 still allocates per loan comes from the fixed
 //! arena; `fixed_memory_service` proves no call reaches the system allocator over 10 000
 //! frames. A new client's frame pool is mapped in on its first frame.
 
-use std::mem::MaybeUninit;
 use std::time::Duration;
 
-use dfinenet_ffi::{c_frame_result, status_of, DFN_STATUS_OUT_OF_FIXED_MEMORY};
+use dfinenet_abi::{
+    dfn_frame_result, dfn_shm_result_header, error_text, write_error, DFN_SHM_ERROR_LEN, DFN_SHM_PROTOCOL_VERSION,
+    DFN_STATUS_OUT_OF_FIXED_MEMORY,
+};
 use dfinenet_runtime::memory::{self, FixedScope, MemoryStats};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, EngineError, ModelSource};
 use dfinenet_transport::clock::monotonic_us;
-use dfinenet_transport::iceoryx2::port::listener::{Listener, ListenerWaitError};
-use dfinenet_transport::iceoryx2::port::notifier::Notifier;
-use dfinenet_transport::iceoryx2::port::publisher::Publisher;
-use dfinenet_transport::iceoryx2::port::subscriber::Subscriber;
-use dfinenet_transport::iceoryx2::port::update_connections::UpdateConnections;
-use dfinenet_transport::iceoryx2::prelude::*;
-use dfinenet_transport::iceoryx2::sample::Sample;
-use dfinenet_transport::prefault::{map_in_own_pool, populate_mapping_of};
-use dfinenet_transport::protocol::{
-    dfn_frame_result, dfn_shm_frame_header, dfn_shm_result_header, write_error, DFN_SHM_ERROR_LEN,
-    DFN_SHM_PROTOCOL_VERSION,
-};
-use dfinenet_transport::services::{
-    node, port_error, Capacity, Ipc, ServiceError, Services, EVENT_SUBSCRIBER_JOINED, FRAME_BUFFER,
-};
+use dfinenet_transport::services::{Capacity, ServiceError};
+use dfinenet_transport::{FrameSample, PortFailure, ServicePorts};
 
 use crate::config::ServiceConfig;
 use crate::frame_view::{frame_in, Limits};
@@ -46,15 +38,8 @@ pub enum ServerError {
     #[error("the engine is poisoned by a panic; restart the service")]
     EnginePoisoned,
     /// iceoryx2 refused a wait, receive, loan or send.
-    #[error("transport: {0} failed (iceoryx2's message is in the log)")]
-    Transport(&'static str),
-}
-
-fn transport<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> ServerError {
-    move |e| {
-        log::error!("{what}: {e:?}");
-        ServerError::Transport(what)
-    }
+    #[error("{0}")]
+    Transport(#[from] PortFailure),
 }
 
 /// Counters since start (no allocation to keep them).
@@ -80,17 +65,9 @@ pub struct Server {
     budget_us: u64,
     depth_size: (u32, u32),
     last_client: Option<u64>,
-    /// Clients whose frame pools are mapped in (the oldest forgotten beyond 16).
-    mapped_clients: heapless::Vec<u64, 16>,
     last_refusal_log_us: u64,
     stats: ServiceStats,
-    // Ports before services before node: the drop order iceoryx2 expects.
-    frames: Subscriber<Ipc, [u8], dfn_shm_frame_header>,
-    frames_listener: Listener<Ipc>,
-    results: Publisher<Ipc, [f32], dfn_shm_result_header>,
-    results_notifier: Notifier<Ipc>,
-    _services: Services,
-    node: Node<Ipc>,
+    ports: ServicePorts,
 }
 
 impl std::fmt::Debug for Server {
@@ -115,58 +92,25 @@ impl Server {
         let engine = Engine::new(engine_config)?;
         let depth_size = engine.depth_size();
 
-        let name = config.service_name.as_str();
-        let node = node("dfinenet-service")?;
         let capacity =
             Capacity { max_clients: config.max_clients, max_result_subscribers: config.max_result_subscribers };
-        let services = Services::open_or_create(&node, name, capacity)?;
-        let frames = services
-            .frames
-            .subscriber_builder()
-            .buffer_size(FRAME_BUFFER)
-            .create()
-            .map_err(port_error("create frames subscriber", name))?;
-        let frames_listener =
-            services.frames_event.listener_builder().create().map_err(port_error("create frames listener", name))?;
-        let results = services
-            .results
-            .publisher_builder()
-            .initial_max_slice_len(depth_size.0 as usize * depth_size.1 as usize)
-            .allocation_strategy(AllocationStrategy::Static)
-            .max_loaned_samples(1)
-            .create()
-            .map_err(port_error("create results publisher", name))?;
-        let results_notifier =
-            services.results_event.notifier_builder().create().map_err(port_error("create results notifier", name))?;
-        let server = Self {
+        let ports =
+            ServicePorts::create(&config.service_name, capacity, depth_size.0 as usize * depth_size.1 as usize)?;
+        {
+            let _scope = fixed_memory.then(FixedScope::enter);
+            ports.warm_up()?;
+        }
+        Ok(Self {
             engine,
             fixed_memory,
             limits: Limits { max_width: config.max_width, max_height: config.max_height },
             budget_us: (config.latency_budget_ms * 1_000.0) as u64,
             depth_size,
             last_client: None,
-            mapped_clients: heapless::Vec::new(),
             last_refusal_log_us: 0,
             stats: ServiceStats::default(),
-            frames,
-            frames_listener,
-            results,
-            results_notifier,
-            _services: services,
-            node,
-        };
-        // A loan returned unsent: iceoryx2's per-port lazy state exists before the first frame,
-        // and through it the result pool's pages are mapped in now rather than on first use.
-        {
-            let _scope = server.fixed_memory.then(FixedScope::enter);
-            let mut loan = server.results.loan_slice_uninit(server.depth_len()).map_err(transport("warm-up loan"))?;
-            map_in_own_pool("result pool", loan.payload_mut().as_ptr().cast::<u8>());
-        }
-        Ok(server)
-    }
-
-    fn depth_len(&self) -> usize {
-        self.depth_size.0 as usize * self.depth_size.1 as usize
+            ports,
+        })
     }
 
     /// Waits up to `timeout` for a frame event, then answers every frame waiting (one per
@@ -177,32 +121,28 @@ impl Server {
     /// server stays usable.
     pub fn serve(&mut self, timeout: Duration) -> Result<u32, ServerError> {
         let _scope = self.fixed_memory.then(FixedScope::enter);
-        let mut subscriber_joined = false;
-        match self.frames_listener.timed_wait(|e| subscriber_joined |= e.id == EVENT_SUBSCRIBER_JOINED, timeout) {
-            Ok(_) => {}
+        let wake = self.ports.wait_for_frames(timeout)?;
+        if wake.interrupted {
             // SIGINT/SIGTERM woke the wait: not a failure; the caller checks for termination.
-            Err(ListenerWaitError::InterruptSignal) => return Ok(0),
-            Err(e) => return Err(transport("wait for a frame")(e)),
+            return Ok(0);
         }
         let mut answered = 0;
-        while let Some(sample) = self.frames.receive().map_err(transport("receive a frame"))? {
+        while let Some(sample) = self.ports.receive()? {
             self.answer(&sample)?;
             answered += 1;
         }
-        if subscriber_joined {
-            // Hand the history (the last result) to the newcomer and wake it.
-            self.results.update_connections().map_err(transport("update result connections"))?;
-            self.results_notifier.notify().map_err(transport("notify result subscribers"))?;
+        if wake.subscriber_joined {
+            self.ports.welcome_new_subscribers()?;
         }
         Ok(answered)
     }
 
     /// Runs the engine on one frame sample in place and publishes its result.
-    fn answer(&mut self, sample: &Sample<Ipc, [u8], dfn_shm_frame_header>) -> Result<(), ServerError> {
+    fn answer(&mut self, sample: &FrameSample) -> Result<(), ServerError> {
         let received_us = monotonic_us();
         let overflows_before = memory::overflow_count();
-        let h = *sample.user_header();
-        let mut out = self.results.loan_slice_uninit(self.depth_len()).map_err(transport("loan a result"))?;
+        let h = sample.header();
+        let mut out = self.ports.loan_result()?;
         let mut header = dfn_shm_result_header {
             protocol_version: DFN_SHM_PROTOCOL_VERSION,
             status: 0,
@@ -217,66 +157,40 @@ impl Server {
             result: dfn_frame_result::EMPTY,
             error: [0; DFN_SHM_ERROR_LEN],
         };
-        {
-            let payload: &mut [MaybeUninit<f32>] = out.payload_mut();
-            // SAFETY: the result pool is a new POSIX shared-memory object, which the kernel
-            // zero-fills, and this publisher only ever writes f32 into it, so every element is
-            // an initialised f32; MaybeUninit<f32> has f32's layout.
-            let depth = unsafe { &mut *(payload as *mut [MaybeUninit<f32>] as *mut [f32]) };
-            match frame_in(&h, sample.payload(), self.limits) {
-                Err((status, why)) => {
-                    header.status = status;
-                    write_error(&mut header.error, format_args!("{why}"));
+        let depth = out.depth_mut();
+        match frame_in(h, sample.payload(), self.limits) {
+            Err((status, why)) => {
+                header.status = status;
+                write_error(&mut header.error, format_args!("{why}"));
+            }
+            Ok(frame) => {
+                if self.last_client != Some(h.client_id) {
+                    // Another camera stream: no pose across the switch, its own clock.
+                    self.engine.begin_new_stream();
+                    self.last_client = Some(h.client_id);
                 }
-                Ok(frame) => {
-                    if self.last_client != Some(h.client_id) {
-                        // Another camera stream: no pose across the switch, its own clock.
-                        self.engine.begin_new_stream();
-                        self.last_client = Some(h.client_id);
-                        self.map_in_new_client(h.client_id, sample.payload().as_ptr());
-                    }
-                    match self.engine.process(&frame, &mut DepthOut { model_res: depth, sensor_res: None }) {
-                        Ok(r) => header.result = c_frame_result(&r),
-                        Err(e) => {
-                            header.status = status_of(&e);
-                            write_error(&mut header.error, format_args!("{e}"));
-                        }
+                match self.engine.process(&frame, &mut DepthOut { model_res: depth, sensor_res: None }) {
+                    Ok(r) => header.result = r.to_c(),
+                    Err(e) => {
+                        header.status = e.status();
+                        write_error(&mut header.error, format_args!("{e}"));
                     }
                 }
             }
-            // The engine fails its own frame when the arena overflows; iceoryx2's loan above
-            // allocates too, outside the engine: nothing may fall back silently (design §8).
-            if self.fixed_memory && header.status == 0 && memory::overflow_count() > overflows_before {
-                header.status = DFN_STATUS_OUT_OF_FIXED_MEMORY;
-                write_error(&mut header.error, format_args!("the fixed-memory arena is full; raise memory_budget_mib"));
-            }
-            if header.status != 0 {
-                depth.fill(0.0);
-            }
+        }
+        // The engine fails its own frame when the arena overflows; iceoryx2's loan above
+        // allocates too, outside the engine: nothing may fall back silently (design §8).
+        if self.fixed_memory && header.status == 0 && memory::overflow_count() > overflows_before {
+            header.status = DFN_STATUS_OUT_OF_FIXED_MEMORY;
+            write_error(&mut header.error, format_args!("the fixed-memory arena is full; raise memory_budget_mib"));
+        }
+        if header.status != 0 {
+            depth.fill(0.0);
         }
         header.result_published_us = monotonic_us();
-        *out.user_header_mut() = header;
-        // SAFETY: every element was written above (by the engine or by fill).
-        let out = unsafe { out.assume_init() };
-        out.send().map_err(transport("send a result"))?;
-        self.results_notifier.notify().map_err(transport("notify result subscribers"))?;
+        self.ports.publish(out, &header)?;
         self.count(&header);
         Ok(())
-    }
-
-    /// Maps in the frame pool of a client seen for the first time (its first frame pays one
-    /// `/proc/self/maps` read and an madvise; later frames find every page mapped).
-    fn map_in_new_client(&mut self, client_id: u64, payload: *const u8) {
-        if self.mapped_clients.contains(&client_id) {
-            return;
-        }
-        if self.mapped_clients.is_full() {
-            self.mapped_clients.remove(0);
-        }
-        let _ = self.mapped_clients.push(client_id);
-        if let Err(e) = populate_mapping_of(payload, false) {
-            log::debug!("frame pool of client {client_id:#x} not pre-faulted: {e}");
-        }
     }
 
     fn count(&mut self, header: &dfn_shm_result_header) {
@@ -293,7 +207,7 @@ impl Server {
                     header.frame_seq,
                     header.client_id,
                     header.status,
-                    dfinenet_transport::protocol::error_text(&header.error)
+                    error_text(&header.error)
                 );
             }
         }
@@ -307,13 +221,13 @@ impl Server {
     /// Whether SIGTERM or SIGINT arrived (iceoryx2's handler records them; checking is how a
     /// loop honours them — otherwise they are swallowed).
     pub fn termination_requested(&self) -> bool {
-        self.node.wait(Duration::ZERO).is_err()
+        self.ports.termination_requested()
     }
 
     /// Removes what dead peers (a client killed with -9) left in shared memory. Not on the
     /// frame path: allocates; [`Server::run`] calls it at most once a second.
     pub fn clean_up_dead_peers(&self) {
-        let _ = self.node.try_cleanup_dead_nodes();
+        self.ports.clean_up_dead_peers();
     }
 
     /// Serves until SIGTERM/SIGINT, waking at least every 100 ms to check for it; logs
@@ -339,9 +253,7 @@ impl Server {
             // Subscribers that did not announce themselves get the history (the last result)
             // on an idle tick too; sending a result updates the connections by itself.
             if answered == 0 {
-                if let Err(e) = self.results.update_connections() {
-                    log::debug!("results: update_connections: {e:?}");
-                }
+                self.ports.update_connections();
             }
             let now = monotonic_us();
             if now - last_housekeeping > 1_000_000 {

@@ -11,9 +11,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::{assert_same_result, connect, in_process, publish, unique_name, ServiceProcess};
-use dfinenet_tests::c_build::{compile, run, static_library};
-use dfinenet_tests::{fixtures_dir, Reference};
+use common::{assert_same_result, connect, in_process, publish, start_service, unique_name};
+use dfinenet_test_support::c_build::{compile, run, static_library};
+use dfinenet_test_support::{fixtures_dir, Reference};
 use dfinenet_transport::protocol::dfn_shm_result_header;
 
 #[global_allocator]
@@ -79,7 +79,7 @@ fn a_c_client_gets_what_the_in_process_engine_computes() {
     // A service per run: a second client would continue the first one's trajectory and seq.
     for (i, (compiler, std, extra)) in variants.iter().enumerate() {
         let name = unique_name(&format!("c-client-{i}"));
-        let _service = ServiceProcess::start(&name);
+        let _service = start_service(&name);
         let exe = dir.path().join(format!("client_{i}"));
         compile(compiler, std, &["dfinenet_client.c"], extra, &exe, &lib);
         let out = dir.path().join(format!("results_{i}.bin"));
@@ -90,7 +90,7 @@ fn a_c_client_gets_what_the_in_process_engine_computes() {
     }
     // valgrind: any memory error or definite/indirect leak fails the run
     let name = unique_name("c-client-valgrind");
-    let _service = ServiceProcess::start(&name);
+    let _service = start_service(&name);
     let out = dir.path().join("results_valgrind.bin");
     run(Command::new("valgrind")
         .args(["--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect", "--quiet"])
@@ -102,7 +102,7 @@ fn a_c_client_gets_what_the_in_process_engine_computes() {
 #[test]
 fn kill_9_of_a_client_mid_stream_and_the_service_serves_the_next_one() {
     let name = unique_name("c-client-kill");
-    let service = ServiceProcess::start(&name);
+    let service = start_service(&name);
     let dir = tempfile::tempdir().unwrap();
     let exe = c_client_program(dir.path());
     let mut victim =

@@ -14,7 +14,7 @@ use std::time::Duration;
 use dfinenet_runtime::memory::{CountingAllocator, FixedMemory};
 use dfinenet_runtime::ModelSource;
 use dfinenet_service::{Server, ServiceConfig};
-use dfinenet_tests::{model, Reference};
+use dfinenet_test_support::{model, Reference};
 
 #[global_allocator]
 static ALLOC: FixedMemory<CountingAllocator> = FixedMemory::new(CountingAllocator::system());

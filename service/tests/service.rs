@@ -7,12 +7,12 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{assert_same_result, connect, in_process, info, publish, unique_name, ServiceProcess};
-use dfinenet_ffi::{
+use common::{assert_same_result, connect, in_process, info, publish, start_service, unique_name};
+use dfinenet_abi::{
     DFN_STATUS_FRAME_BUFFER, DFN_STATUS_FRAME_SIZE, DFN_STATUS_NO_VALID_DEPTH, DFN_STATUS_PROTOCOL,
     DFN_STATUS_TIMESTAMP,
 };
-use dfinenet_tests::Reference;
+use dfinenet_test_support::Reference;
 use dfinenet_transport::ClientError;
 
 // The product's allocator: the in-process reference engine reserves fixed memory as the service does.
@@ -24,7 +24,7 @@ const TIMEOUT: Duration = Duration::from_secs(5);
 #[test]
 fn results_over_shared_memory_equal_the_in_process_engine() {
     let name = unique_name("equal");
-    let _service = ServiceProcess::start(&name);
+    let _service = start_service(&name);
     let r = Reference::load();
     let expected = in_process(&r, 6);
     let mut client = connect(&name);
@@ -43,7 +43,7 @@ fn results_over_shared_memory_equal_the_in_process_engine() {
 #[test]
 fn malformed_frames_get_error_results_and_the_next_good_frame_is_served() {
     let name = unique_name("malformed");
-    let _service = ServiceProcess::start(&name);
+    let _service = start_service(&name);
     let r = Reference::load();
     let mut client = connect(&name);
     type Edit<'a> = &'a dyn Fn(&mut dfinenet_transport::protocol::dfn_shm_frame_header);
@@ -91,7 +91,7 @@ fn malformed_frames_get_error_results_and_the_next_good_frame_is_served() {
 #[test]
 fn two_clients_at_once_each_get_their_own_results() {
     let name = unique_name("two");
-    let _service = ServiceProcess::start(&name);
+    let _service = start_service(&name);
     let r = Reference::load();
     let expected = in_process(&r, 2);
     // iceoryx2 ports are not Send: each client lives on its own thread.
@@ -123,7 +123,7 @@ fn two_clients_at_once_each_get_their_own_results() {
 #[test]
 fn sigterm_stops_the_service_within_a_second() {
     let name = unique_name("sigterm");
-    let mut service = ServiceProcess::start(&name);
+    let mut service = start_service(&name);
     let r = Reference::load();
     let mut client = connect(&name);
     let seq = publish(&mut client, &r, 0);
@@ -147,7 +147,7 @@ fn sigterm_stops_the_service_within_a_second() {
 #[test]
 fn kill_9_of_the_service_then_a_restart_the_client_carries_on() {
     let name = unique_name("restart");
-    let mut service = ServiceProcess::start(&name);
+    let mut service = start_service(&name);
     let r = Reference::load();
     let mut client = connect(&name);
     for k in 0..3 {
@@ -170,7 +170,7 @@ fn kill_9_of_the_service_then_a_restart_the_client_carries_on() {
         }
     }
     // A new service on the same name: starts cleanly (dead resources are cleaned up) ...
-    let _service = ServiceProcess::start(&name);
+    let _service = start_service(&name);
     // ... and the same client, same ports, is served again.
     let started = Instant::now();
     let mut k = 6;
@@ -189,7 +189,7 @@ fn kill_9_of_the_service_then_a_restart_the_client_carries_on() {
 #[test]
 fn a_camera_faster_than_the_engine_never_blocks_and_the_latest_frame_is_served() {
     let name = unique_name("latest");
-    let _service = ServiceProcess::start(&name);
+    let _service = start_service(&name);
     let r = Reference::load();
     let mut client = connect(&name);
     // Ten frames back to back, no waiting: the subscriber buffer holds one, the newest
@@ -204,7 +204,7 @@ fn a_camera_faster_than_the_engine_never_blocks_and_the_latest_frame_is_served()
 #[test]
 fn observers_get_every_result_and_a_late_joiner_gets_the_last_one_at_once() {
     let name = unique_name("observers");
-    let _service = ServiceProcess::start(&name);
+    let _service = start_service(&name);
     let r = Reference::load();
     let mut client = connect(&name);
     let first = publish(&mut client, &r, 0);

@@ -4,7 +4,7 @@
 use dfinenet_runtime::{
     DepthOut, DepthPixels, Engine, EngineError, Frame, FrameError, Intrinsics, RgbImage, SparseDepth,
 };
-use dfinenet_tests::{fixture_config, fixture_engine, Reference};
+use dfinenet_test_support::{fixture_config, fixture_engine, Reference};
 
 // The product's allocator: engines reserve fixed memory by default (design §8).
 #[global_allocator]

@@ -10,8 +10,8 @@ use std::process::Command;
 use dfinenet_ffi::{dfn_frame_result, DFN_FLAG_NO_PREVIOUS_FRAME};
 use dfinenet_runtime::pose::{quaternion_xyzw, to_row_major};
 use dfinenet_runtime::DepthOut;
-use dfinenet_tests::c_build::{compile, run, static_library, workspace, WARNINGS};
-use dfinenet_tests::{fixture_engine, fixtures_dir, model, Reference};
+use dfinenet_test_support::c_build::{compile, run, static_library, workspace, WARNINGS};
+use dfinenet_test_support::{fixture_engine, fixtures_dir, model, Reference};
 
 // The product's allocator: engines reserve fixed memory by default (design §8).
 #[global_allocator]

@@ -8,7 +8,7 @@
 
 use dfinenet_runtime::memory::{CountingAllocator, FixedMemory, MemoryError};
 use dfinenet_runtime::{DepthOut, Engine, EngineError, Frame};
-use dfinenet_tests::{fixture_config, Reference};
+use dfinenet_test_support::{fixture_config, Reference};
 
 #[global_allocator]
 static ALLOC: FixedMemory<CountingAllocator> = FixedMemory::new(CountingAllocator::system());

@@ -2,7 +2,7 @@
 //! deterministically, with the documented first-frame behaviour.
 
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, FrameFlags, ModelSource};
-use dfinenet_tests::{fixture_config, fixture_engine, model, Reference, SyntheticFrame};
+use dfinenet_test_support::{fixture_config, fixture_engine, model, Reference, SyntheticFrame};
 
 // The product's allocator: engines reserve fixed memory by default (design §8).
 #[global_allocator]

@@ -10,7 +10,7 @@ use std::mem::MaybeUninit;
 
 use dfinenet_ffi::*;
 use dfinenet_runtime::memory::{CountingAllocator, FixedMemory};
-use dfinenet_tests::{model, Reference};
+use dfinenet_test_support::{model, Reference};
 
 #[global_allocator]
 static ALLOC: FixedMemory<CountingAllocator> = FixedMemory::new(CountingAllocator::system());

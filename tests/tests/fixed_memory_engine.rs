@@ -6,7 +6,7 @@
 
 use dfinenet_runtime::memory::{CountingAllocator, FixedMemory};
 use dfinenet_runtime::{DepthOut, Frame};
-use dfinenet_tests::{fixture_engine, Reference};
+use dfinenet_test_support::{fixture_engine, Reference};
 
 #[global_allocator]
 static ALLOC: FixedMemory<CountingAllocator> = FixedMemory::new(CountingAllocator::system());

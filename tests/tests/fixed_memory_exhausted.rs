@@ -5,7 +5,7 @@
 
 use dfinenet_runtime::memory::{self, FixedMemory, FixedScope};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, EngineError, Frame, FrameResult};
-use dfinenet_tests::{fixture_config, Reference};
+use dfinenet_test_support::{fixture_config, Reference};
 
 #[global_allocator]
 static ALLOC: FixedMemory = FixedMemory::system();

@@ -2,7 +2,7 @@
 //! an error naming what is wrong.
 
 use dfinenet_runtime::{Engine, EngineConfig, EngineError, GraphKind, ModelError, ModelSource};
-use dfinenet_tests::{fixture_config, model};
+use dfinenet_test_support::{fixture_config, model};
 
 // The product's allocator: engines reserve fixed memory by default (design §8).
 #[global_allocator]

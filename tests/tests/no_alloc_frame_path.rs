@@ -7,7 +7,7 @@
 use dfinenet_runtime::memory::CountingAllocator;
 use dfinenet_runtime::pose::{isometry_from_vec6, write_tum_line, Trajectory};
 use dfinenet_runtime::preprocess::{resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
-use dfinenet_tests::SyntheticFrame;
+use dfinenet_test_support::SyntheticFrame;
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator::system();

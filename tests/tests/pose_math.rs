@@ -34,7 +34,7 @@ struct Vectors {
 }
 
 fn vectors() -> Vectors {
-    let path = dfinenet_tests::fixtures_dir().join("pose_vectors.json");
+    let path = dfinenet_test_support::fixtures_dir().join("pose_vectors.json");
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
 

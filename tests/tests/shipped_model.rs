@@ -4,7 +4,7 @@
 
 use dfinenet_runtime::preprocess::sparse_depth_to_input;
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Intrinsics, ModelSource, SparseDepth};
-use dfinenet_tests::{shipped_model_dir, Reference};
+use dfinenet_test_support::{shipped_model_dir, Reference};
 
 // The product's allocator: engines reserve fixed memory by default (design §8).
 #[global_allocator]

@@ -23,9 +23,13 @@ use iceoryx2::sample_mut_uninit::SampleMutUninit;
 
 use crate::clock::monotonic_us;
 use crate::prefault::map_in_own_pool;
-use crate::protocol::{
-    dfn_shm_frame_header, FrameLayout, DFN_DEPTH_F32, DFN_DEPTH_U16, DFN_RGB8, DFN_SHM_PROTOCOL_VERSION,
+use dfinenet_abi::{
+    dfn_shm_frame_header, dfn_status, FrameLayout, DFN_DEPTH_F32, DFN_DEPTH_U16, DFN_RGB8, DFN_SHM_PROTOCOL_VERSION,
+    DFN_STATUS_FRAME_BUFFER, DFN_STATUS_INTERRUPTED, DFN_STATUS_INVALID_ARGUMENT, DFN_STATUS_SERVICE_GONE,
+    DFN_STATUS_SERVICE_UNAVAILABLE, DFN_STATUS_TIMEOUT, DFN_STATUS_TRANSPORT,
 };
+
+use crate::protocol::FrameHeader;
 use crate::results::{ResultSample, ResultsPort};
 use crate::services::{node, port_error, Ipc, ServiceError, Services, EVENT_FRAME_PUBLISHED};
 
@@ -128,6 +132,21 @@ pub enum ClientError {
     },
 }
 
+impl ClientError {
+    /// The `dfn_status` the C ABI returns for this error.
+    pub fn status(&self) -> dfn_status {
+        match self {
+            Self::InvalidConfig(_) | Self::WrongDepthFormat { .. } => DFN_STATUS_INVALID_ARGUMENT,
+            Self::Connect(_) => DFN_STATUS_SERVICE_UNAVAILABLE,
+            Self::Transport { .. } => DFN_STATUS_TRANSPORT,
+            Self::WrongLength { .. } => DFN_STATUS_FRAME_BUFFER,
+            Self::Timeout { .. } => DFN_STATUS_TIMEOUT,
+            Self::ServiceGone { .. } => DFN_STATUS_SERVICE_GONE,
+            Self::Interrupted { .. } => DFN_STATUS_INTERRUPTED,
+        }
+    }
+}
+
 /// A timeout becomes [`ClientError::ServiceGone`] when no service publishes results any more.
 pub(crate) fn gone_or(e: ClientError, services: &Services) -> ClientError {
     match e {
@@ -159,7 +178,7 @@ pub struct Client {
     client_id: u64,
     next_seq: u64,
     // Field order = drop order: ports before the services and the node.
-    frames: Publisher<Ipc, [u8], dfn_shm_frame_header>,
+    frames: Publisher<Ipc, [u8], FrameHeader>,
     frames_notifier: Notifier<Ipc>,
     results: ResultsPort,
     services: Services,
@@ -169,7 +188,7 @@ pub struct Client {
 /// A frame slot loaned from shared memory: write RGB and depth into it, then
 /// [`Client::publish`] it. Dropping it unpublished returns it to the pool.
 pub struct FrameSlot {
-    sample: SampleMutUninit<Ipc, [MaybeUninit<u8>], dfn_shm_frame_header>,
+    sample: SampleMutUninit<Ipc, [MaybeUninit<u8>], FrameHeader>,
     layout: FrameLayout,
 }
 
@@ -349,7 +368,7 @@ impl Client {
         let FrameSlot { mut sample, layout: l } = slot;
         let seq = self.next_seq;
         self.next_seq += 1;
-        let header = sample.user_header_mut();
+        let header: &mut dfn_shm_frame_header = sample.user_header_mut();
         *header = dfn_shm_frame_header {
             protocol_version: DFN_SHM_PROTOCOL_VERSION,
             rgb_format: DFN_RGB8,

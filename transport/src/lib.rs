@@ -1,8 +1,9 @@
 //! # dfinenet-transport — DFineNet-RT over iceoryx2 shared memory
 //!
 //! The pieces that `dfinenet-service` and its clients share (design §3):
-//! - [`protocol`]: the `#[repr(C)]` headers of frame and result samples and the frame layout;
+//! - [`protocol`]: the sample headers of `dfinenet_abi::shm` as iceoryx2 carries them;
 //! - [`services`]: service names and the QoS both ends open them with;
+//! - [`service_ports`]: the service's end — frames in, results out, pools mapped in;
 //! - [`client`]: the client a flight stack links — loan a frame slot in shared memory, let the
 //!   camera write into it in place, publish, wait for the result with a timeout, read it;
 //! - [`results`]: results read in place, and the [`Observer`] that only subscribes to them;
@@ -19,8 +20,9 @@ pub mod clock;
 pub mod prefault;
 pub mod protocol;
 pub mod results;
+pub mod service_ports;
 pub mod services;
 
 pub use client::{Client, ClientConfig, ClientError, FrameInfo, FrameSlot};
-pub use iceoryx2;
 pub use results::{Observer, ResultSample};
+pub use service_ports::{FrameSample, PortFailure, ResultLoan, ServicePorts, Wake};

@@ -11,13 +11,15 @@ use iceoryx2::sample::Sample;
 
 use crate::client::{gone_or, transport, ClientError};
 use crate::clock::monotonic_us;
-use crate::protocol::dfn_shm_result_header;
+use dfinenet_abi::dfn_shm_result_header;
+
+use crate::protocol::ResultHeader;
 use crate::services::{node, port_error, Ipc, Services, EVENT_SUBSCRIBER_JOINED, RESULT_BUFFER};
 
 /// A results subscriber and the listener that wakes it.
 #[derive(Debug)]
 pub(crate) struct ResultsPort {
-    subscriber: Subscriber<Ipc, [f32], dfn_shm_result_header>,
+    subscriber: Subscriber<Ipc, [f32], ResultHeader>,
     listener: Listener<Ipc>,
 }
 
@@ -109,7 +111,7 @@ impl Observer {
 /// A result in shared memory, read in place; dropping it hands the sample back.
 #[derive(Debug)]
 pub struct ResultSample {
-    sample: Sample<Ipc, [f32], dfn_shm_result_header>,
+    sample: Sample<Ipc, [f32], ResultHeader>,
 }
 
 impl ResultSample {
@@ -125,7 +127,7 @@ impl ResultSample {
 
     /// The service's reason when the status is an error ("" otherwise).
     pub fn error(&self) -> &str {
-        crate::protocol::error_text(&self.header().error)
+        dfinenet_abi::error_text(&self.header().error)
     }
 
     /// µs from the frame's publish to now: the end-to-end latency as the client sees it.

@@ -2,9 +2,9 @@
 //! with. `dfinenet-service` creates them (open-or-create, so a restarted service rejoins
 //! clients that still hold them); clients only open them and so inherit the service's QoS.
 //!
-//! - `<name>/frames` publish-subscribe, `[u8]` + [`dfn_shm_frame_header`]: safe overflow and a
+//! - `<name>/frames` publish-subscribe, `[u8]` + `dfn_shm_frame_header`: safe overflow and a
 //!   subscriber buffer of 1 — the latest frame wins and a camera never blocks on a slow engine.
-//! - `<name>/results` publish-subscribe, `[f32]` + [`dfn_shm_result_header`]: safe overflow,
+//! - `<name>/results` publish-subscribe, `[f32]` + `dfn_shm_result_header`: safe overflow,
 //!   history 1 for late joiners, fan-out to several subscribers (client, planner, recorder).
 //! - An event service of the same name beside each, so both ends block on a listener with a
 //!   timeout instead of spinning (a listener wait makes no heap allocation; a WaitSet would).
@@ -13,14 +13,16 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe;
 use iceoryx2::service::port_factory::{event, publish_subscribe as publish_subscribe_factory};
 
-use crate::protocol::{dfn_shm_frame_header, dfn_shm_result_header, DFN_SHM_PAYLOAD_ALIGNMENT};
+use dfinenet_abi::DFN_SHM_PAYLOAD_ALIGNMENT;
+
+use crate::protocol::{FrameHeader, ResultHeader};
 
 /// iceoryx2's IPC service flavour (ports are not `Send`: each stays on the thread that made it).
 pub type Ipc = ipc::Service;
 /// The frames publish-subscribe service.
-pub type FramesService = publish_subscribe_factory::PortFactory<Ipc, [u8], dfn_shm_frame_header>;
+pub type FramesService = publish_subscribe_factory::PortFactory<Ipc, [u8], FrameHeader>;
 /// The results publish-subscribe service.
-pub type ResultsService = publish_subscribe_factory::PortFactory<Ipc, [f32], dfn_shm_result_header>;
+pub type ResultsService = publish_subscribe_factory::PortFactory<Ipc, [f32], ResultHeader>;
 /// An event service (frame published, result published).
 pub type EventService = event::PortFactory<Ipc>;
 
@@ -193,16 +195,16 @@ impl Services {
 
 /// The frames stream's type, the part both ends must declare alike: `[u8]` payload aligned to
 /// `DFN_SHM_PAYLOAD_ALIGNMENT` behind a `dfn_shm_frame_header`.
-fn frames_type(node: &Node<Ipc>, name: &ServiceName) -> publish_subscribe::Builder<[u8], dfn_shm_frame_header, Ipc> {
+fn frames_type(node: &Node<Ipc>, name: &ServiceName) -> publish_subscribe::Builder<[u8], FrameHeader, Ipc> {
     node.service_builder(name)
         .publish_subscribe::<[u8]>()
-        .user_header::<dfn_shm_frame_header>()
+        .user_header::<FrameHeader>()
         .payload_alignment(frame_alignment())
 }
 
 /// The results stream's type: `[f32]` depth behind a `dfn_shm_result_header`.
-fn results_type(node: &Node<Ipc>, name: &ServiceName) -> publish_subscribe::Builder<[f32], dfn_shm_result_header, Ipc> {
-    node.service_builder(name).publish_subscribe::<[f32]>().user_header::<dfn_shm_result_header>()
+fn results_type(node: &Node<Ipc>, name: &ServiceName) -> publish_subscribe::Builder<[f32], ResultHeader, Ipc> {
+    node.service_builder(name).publish_subscribe::<[f32]>().user_header::<ResultHeader>()
 }
 
 const _: () = assert!(DFN_SHM_PAYLOAD_ALIGNMENT.is_power_of_two());

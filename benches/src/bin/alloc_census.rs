@@ -13,7 +13,7 @@ use clap::Parser;
 use clap::ValueEnum;
 use dfinenet_runtime::memory::{AllocCounts, CountingAllocator, FixedMemory};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource};
-use dfinenet_tests::{model, SyntheticFrame};
+use dfinenet_test_support::{model, SyntheticFrame};
 
 /// The product's allocator over a counter: what the pool does not serve is counted.
 #[global_allocator]

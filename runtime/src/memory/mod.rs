@@ -32,7 +32,7 @@ use pool::POOL;
 
 /// Budget the engine reserves unless told otherwise: several times what the shipped model's
 /// warm-up carves (the census in `docs/fixed-memory.md`), leaving room for a second engine.
-pub const DEFAULT_BUDGET_BYTES: usize = 64 << 20;
+pub const DEFAULT_BUDGET_BYTES: usize = dfinenet_abi::DFN_DEFAULT_MEMORY_BUDGET as usize;
 
 /// The pool's footprint.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

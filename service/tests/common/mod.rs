@@ -1,141 +1,15 @@
-//! Helpers of the service tests: a `dfinenet-service` child process on the fixture models
-//! with a unique service name (tests run in parallel), and frames from the reference set.
+//! Helpers of the service tests: the `dfinenet-service` binary of this package as a child
+//! process on the fixture models (the rest is in dfinenet-test-support).
 
 #![allow(dead_code)]
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::{channel, Receiver};
-use std::time::{Duration, Instant};
+use std::process::Command;
 
-use dfinenet_ffi::{c_frame_result, dfn_frame_result};
-use dfinenet_runtime::DepthOut;
-use dfinenet_tests::{fixture_engine, fixtures_dir, Reference};
-use dfinenet_transport::protocol::DFN_DEPTH_U16;
-use dfinenet_transport::{Client, ClientConfig, FrameInfo};
+pub use dfinenet_test_support::service_process::*;
 
-/// A unique service name per test and process.
-pub fn unique_name(test: &str) -> String {
-    format!("dfinenet-test/{}/{test}", std::process::id())
-}
-
-/// A running `dfinenet-service`; killed (SIGKILL) when dropped.
-pub struct ServiceProcess {
-    pub child: Child,
-    pub log: Receiver<String>,
-    pub name: String,
-}
-
-impl ServiceProcess {
-    /// Starts the service on the fixture models and waits until it serves.
-    pub fn start(name: &str) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_dfinenet-service"))
-            .args(["--service-name", name, "--no-pin", "--stats-interval-s", "0", "--log-level", "info"])
-            .arg("--model")
-            .arg(fixtures_dir().join("models"))
-            .stderr(Stdio::piped())
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("spawn dfinenet-service");
-        let stderr = child.stderr.take().unwrap();
-        let (tx, log) = channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                eprintln!("[service] {line}");
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        let me = Self { child, log, name: name.to_string() };
-        me.wait_for_log("serving", Duration::from_secs(60));
-        me
-    }
-
-    /// Waits for a log line containing `needle`; panics after `timeout`.
-    pub fn wait_for_log(&self, needle: &str, timeout: Duration) -> String {
-        let deadline = Instant::now() + timeout;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match self.log.recv_timeout(left) {
-                Ok(line) if line.contains(needle) => return line,
-                Ok(_) => {}
-                Err(e) => panic!("no log line with '{needle}' within {timeout:?}: {e}"),
-            }
-        }
-    }
-
-    /// SIGKILL, like a crash.
-    pub fn kill_9(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-impl Drop for ServiceProcess {
-    fn drop(&mut self) {
-        self.kill_9();
-    }
-}
-
-/// A client for the reference frames' geometry, retried while the service starts.
-pub fn connect(name: &str) -> Client {
-    let r = Reference::load();
-    let config = ClientConfig::new(name, r.width, r.height, DFN_DEPTH_U16);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    loop {
-        match Client::connect(&config) {
-            Ok(c) => return c,
-            Err(e) if Instant::now() < deadline => {
-                eprintln!("connect: {e}; retrying");
-                std::thread::sleep(Duration::from_millis(50));
-            }
-            Err(e) => panic!("connect: {e}"),
-        }
-    }
-}
-
-/// The reference frame `k % 2`, stamped `k`·33 ms.
-pub fn info(r: &Reference, k: usize) -> FrameInfo {
-    let f = r.frame(k % 2);
-    FrameInfo {
-        timestamp_us: 1_000_000 + 33_333 * k as u64,
-        fx_px: f.intrinsics.fx_px,
-        fy_px: f.intrinsics.fy_px,
-        cx_px: f.intrinsics.cx_px,
-        cy_px: f.intrinsics.cy_px,
-        depth_scale: r.depth_scale,
-    }
-}
-
-/// Publishes reference frame `k` and returns its sequence number.
-pub fn publish(client: &mut Client, r: &Reference, k: usize) -> u64 {
-    let mut slot = client.loan().expect("loan");
-    let frame = &r.frames[k % 2];
-    slot.write_rgb(&frame.rgb).unwrap();
-    slot.write_depth_u16(&frame.depth).unwrap();
-    client.publish(slot, &info(r, k)).expect("publish")
-}
-
-/// What the in-process engine (fixture models) makes of reference frames 0..n in order, stamped
-/// as [`info`] stamps them: depth and the C result of each.
-pub fn in_process(r: &Reference, n: usize) -> Vec<(Vec<f32>, dfn_frame_result)> {
-    let mut engine = fixture_engine();
-    let (w, h) = engine.depth_size();
-    (0..n)
-        .map(|k| {
-            let mut depth = vec![0.0; (w * h) as usize];
-            let mut frame = r.frame(k % 2);
-            frame.timestamp_us = info(r, k).timestamp_us;
-            let result = engine.process(&frame, &mut DepthOut { model_res: &mut depth, sensor_res: None }).unwrap();
-            (depth, c_frame_result(&result))
-        })
-        .collect()
-}
-
-/// Poses, flags and counters equal; stage timings are wall times and may differ.
-pub fn assert_same_result(got: &dfn_frame_result, expected: &dfn_frame_result, k: usize) {
-    let (mut got, mut expected) = (*got, *expected);
-    (got.timings, expected.timings) = (Default::default(), Default::default());
-    assert_eq!(got, expected, "poses and flags of frame {k}");
+/// Starts this package's `dfinenet-service` on the fixture models and waits until it serves.
+pub fn start_service(name: &str) -> ServiceProcess {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_dfinenet-service"));
+    command.args(fixture_service_args(name));
+    ServiceProcess::start(command, name)
 }

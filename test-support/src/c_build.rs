@@ -29,9 +29,9 @@ pub fn static_library() -> (PathBuf, Vec<String>) {
 }
 
 /// Builds libdfinenet.a (same profile as this test) and returns it with the native libraries
-/// a static Rust library needs, as rustc reports them. The whole workspace with all targets
-/// is built, not `-p dfinenet-ffi`: that resolves dependency features as `cargo test
-/// --workspace` did, so nothing (tract above all) is rebuilt.
+/// a static Rust library needs, as rustc reports them. Only `libdfinenet` is built; cargo
+/// resolves its dependencies' features on their own, so where they differ from the
+/// workspace's, its dependencies are compiled once more in a fresh target directory.
 fn build_static_library() -> (PathBuf, Vec<String>) {
     let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| workspace().join("target"));
     let release = !cfg!(debug_assertions);

@@ -1,21 +1,27 @@
-//! Shared helpers for the integration tests: fixture paths, the onnxruntime reference
-//! frames (`fixtures/reference/`, made by `fixtures/make_fixtures.py`) and synthetic frames.
+//! # dfinenet-test-support — what the tests of every crate share
+//!
+//! Fixture paths, the onnxruntime reference frames (`tests/fixtures/reference/`, made by
+//! `tests/fixtures/make_fixtures.py`), synthetic frames, building C programs against
+//! libdfinenet.a ([`c_build`]) and running a `dfinenet-service` process beside a test
+//! ([`service_process`]). It depends on the runtime and the transport only, so every crate —
+//! the C ABI and the service included — can use it as a dev-dependency without a cycle.
 
 use std::path::PathBuf;
 
 pub mod c_build;
+pub mod service_process;
 
 use dfinenet_runtime::{Engine, EngineConfig, Frame, Intrinsics, ModelSource, RgbImage, SparseDepth};
 use serde::Deserialize;
 
 /// `tests/fixtures/`.
 pub fn fixtures_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures")
+    c_build::workspace().join("tests").join("fixtures")
 }
 
 /// `models/<name>/`: a shipped model (depth.onnx, pose.onnx, reference/ from PyTorch).
 pub fn shipped_model_dir(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("models").join(name)
+    c_build::workspace().join("models").join(name)
 }
 
 /// A fixture model by file name.
