@@ -4,6 +4,7 @@ mod demo;
 mod evaluate;
 mod input;
 mod pictures;
+mod play;
 mod report;
 mod run;
 mod shipped;
@@ -33,6 +34,9 @@ enum Command {
     Eval(evaluate::EvalArgs),
     /// Render a synthetic RGB-D sequence with exact ground truth, in the TUM layout.
     Sim(sim::SimArgs),
+    /// Play a TUM-layout folder at its recorded rate into a running dfinenet-service and
+    /// write its results like `run` (depth, trajectory, timings with end-to-end latency).
+    Play(play::PlayArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -42,6 +46,7 @@ fn main() -> std::process::ExitCode {
         Command::Run(args) => run::run(args),
         Command::Eval(args) => evaluate::run(args),
         Command::Sim(args) => sim::run(args),
+        Command::Play(args) => play::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

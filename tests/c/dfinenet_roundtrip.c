@@ -15,7 +15,7 @@
 #include <string.h>
 
 
-/* Layout the Rust side asserts too (ffi/src/types.rs). */
+/* Layout the Rust side asserts too (ffi/src/types.rs, abi/src/result.rs). */
 STATIC_ASSERT(sizeof(dfn_config) == 80, "dfn_config layout");
 STATIC_ASSERT(sizeof(dfn_memory_stats) == 48, "dfn_memory_stats layout");
 STATIC_ASSERT(sizeof(dfn_frame) == 104, "dfn_frame layout");
