@@ -49,7 +49,7 @@
  * Version of the shared-memory layout (`dfn_shm_frame_header`, `dfn_shm_result_header`); a
  * service answers a frame of another version with `DFN_STATUS_PROTOCOL` instead of reading it.
  */
-#define DFN_SHM_PROTOCOL_VERSION 2
+#define DFN_SHM_PROTOCOL_VERSION 3
 
 /**
  * Bytes `dfn_engine_last_error` (and the other `_last_error` calls) may need, NUL included.

@@ -5,7 +5,7 @@
 pub const DFN_ABI_VERSION: u32 = 3;
 /// Version of the shared-memory layout (`dfn_shm_frame_header`, `dfn_shm_result_header`); a
 /// service answers a frame of another version with `DFN_STATUS_PROTOCOL` instead of reading it.
-pub const DFN_SHM_PROTOCOL_VERSION: u32 = 2;
+pub const DFN_SHM_PROTOCOL_VERSION: u32 = 3;
 /// Bytes `dfn_engine_last_error` (and the other `_last_error` calls) may need, NUL included.
 pub const DFN_ERROR_MAX_LEN: usize = 512;
 

@@ -19,7 +19,7 @@ use dfinenet_abi::{
 use dfinenet_runtime::memory::{self, FixedScope, MemoryStats};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, EngineError, ModelSource};
 use dfinenet_transport::clock::monotonic_us;
-use dfinenet_transport::services::{Capacity, ServiceError};
+use dfinenet_transport::services::{Capacity, ServiceError, MAX_FRAMES_HELD};
 use dfinenet_transport::{FrameSample, PortFailure, ServicePorts};
 
 use crate::config::ServiceConfig;
@@ -67,6 +67,15 @@ pub struct Server {
     last_client: Option<u64>,
     last_refusal_log_us: u64,
     stats: ServiceStats,
+    /// Frames taken per [`Server::serve`] at most (one per client), so that a loaded service
+    /// still returns to its loop (termination, clean-up of dead peers, statistics).
+    frames_per_serve: usize,
+    /// Per client, the number of the last answer it got: a batch is answered longest-waiting
+    /// client first, so no client starves when the engine is slower than the cameras.
+    last_answer: heapless::LinearMap<u64, u64, MAX_FRAMES_HELD>,
+    answers: u64,
+    /// The last `serve` stopped at that cap: frames may be waiting, so do not wait for an event.
+    backlog: bool,
     ports: ServicePorts,
 }
 
@@ -109,28 +118,47 @@ impl Server {
             last_client: None,
             last_refusal_log_us: 0,
             stats: ServiceStats::default(),
+            frames_per_serve: config.max_clients.clamp(1, MAX_FRAMES_HELD),
+            last_answer: heapless::LinearMap::new(),
+            answers: 0,
+            backlog: false,
             ports,
         })
     }
 
-    /// Waits up to `timeout` for a frame event, then answers every frame waiting (one per
-    /// client at most: the latest wins). Returns how many were answered.
+    /// Waits up to `timeout` for a frame event (not at all when the last call left frames
+    /// waiting), then takes the frames waiting — the latest of each client, at most
+    /// `max_clients` of them, so that a service under sustained load still returns to its loop
+    /// — and answers them, the client answered longest ago first. Returns how many were answered.
     ///
     /// # Errors
     /// [`ServerError::Transport`] when iceoryx2 refuses a wait, receive, loan or send; the
     /// server stays usable.
     pub fn serve(&mut self, timeout: Duration) -> Result<u32, ServerError> {
         let _scope = self.fixed_memory.then(FixedScope::enter);
-        let wake = self.ports.wait_for_frames(timeout)?;
+        let wake = self.ports.wait_for_frames(if self.backlog { Duration::ZERO } else { timeout })?;
         if wake.interrupted {
             // SIGINT/SIGTERM woke the wait: not a failure; the caller checks for termination.
             return Ok(0);
         }
-        let mut answered = 0;
-        while let Some(sample) = self.ports.receive()? {
-            self.answer(&sample)?;
-            answered += 1;
+        // iceoryx2 hands out samples publisher by publisher in a fixed order: answering them
+        // as they come would starve the last client whenever the first ones publish faster
+        // than the engine runs. All waiting frames are taken first, then served in turn.
+        let mut batch: heapless::Vec<FrameSample, MAX_FRAMES_HELD> = heapless::Vec::new();
+        while batch.len() < self.frames_per_serve {
+            match self.ports.receive()? {
+                Some(sample) => {
+                    let _ = batch.push(sample);
+                }
+                None => break,
+            }
         }
+        self.backlog = batch.len() == self.frames_per_serve;
+        batch.sort_unstable_by_key(|s| self.last_answer.get(&s.header().client_id).copied().unwrap_or(0));
+        for sample in &batch {
+            self.answer(sample)?;
+        }
+        let answered = batch.len() as u32;
         if wake.subscriber_joined {
             self.ports.welcome_new_subscribers()?;
         }
@@ -189,6 +217,15 @@ impl Server {
         }
         header.result_published_us = monotonic_us();
         self.ports.publish(out, &header)?;
+        self.answers += 1;
+        if self.last_answer.insert(h.client_id, self.answers).is_err() {
+            // More clients than the map holds (at most MAX_FRAMES_HELD publish at once):
+            // forget the one answered longest ago.
+            if let Some(oldest) = self.last_answer.iter().min_by_key(|(_, n)| **n).map(|(c, _)| *c) {
+                self.last_answer.remove(&oldest);
+            }
+            let _ = self.last_answer.insert(h.client_id, self.answers);
+        }
         self.count(&header);
         Ok(())
     }

@@ -29,7 +29,7 @@ use dfinenet_abi::{
     DFN_STATUS_SERVICE_UNAVAILABLE, DFN_STATUS_TIMEOUT, DFN_STATUS_TRANSPORT,
 };
 
-use crate::protocol::FrameHeader;
+use crate::protocol::{frame_blocks, FrameBlock, FrameHeader};
 use crate::results::{ResultSample, ResultsPort};
 use crate::services::{node, port_error, Ipc, ServiceError, Services, EVENT_FRAME_PUBLISHED};
 
@@ -178,7 +178,7 @@ pub struct Client {
     client_id: u64,
     next_seq: u64,
     // Field order = drop order: ports before the services and the node.
-    frames: Publisher<Ipc, [u8], FrameHeader>,
+    frames: Publisher<Ipc, [FrameBlock], FrameHeader>,
     frames_notifier: Notifier<Ipc>,
     results: ResultsPort,
     services: Services,
@@ -188,7 +188,7 @@ pub struct Client {
 /// A frame slot loaned from shared memory: write RGB and depth into it, then
 /// [`Client::publish`] it. Dropping it unpublished returns it to the pool.
 pub struct FrameSlot {
-    sample: SampleMutUninit<Ipc, [MaybeUninit<u8>], FrameHeader>,
+    sample: SampleMutUninit<Ipc, [MaybeUninit<FrameBlock>], FrameHeader>,
     layout: FrameLayout,
 }
 
@@ -207,7 +207,10 @@ impl FrameSlot {
     /// The whole payload as raw memory: RGB rows at `layout().rgb_offset_bytes`, depth rows at
     /// `layout().depth_offset_bytes` — for a camera or DMA engine that writes in place.
     pub fn payload_mut(&mut self) -> &mut [MaybeUninit<u8>] {
-        self.sample.payload_mut()
+        let blocks = self.sample.payload_mut();
+        // SAFETY: FrameBlock is 64 plain bytes without padding (asserted in protocol.rs), so
+        // the blocks are exactly `64·len` bytes of memory loaned to this slot alone.
+        unsafe { core::slice::from_raw_parts_mut(blocks.as_mut_ptr().cast::<MaybeUninit<u8>>(), core::mem::size_of_val(blocks)) }
     }
 
     /// Copies packed RGB8 rows (`3·width·height` bytes) into the slot.
@@ -267,7 +270,7 @@ impl FrameSlot {
         if src.len() != want_bytes {
             return Err(wrong);
         }
-        let dst = self.sample.payload_mut().get_mut(offset..offset + want_bytes).ok_or(wrong)?;
+        let dst = self.payload_mut().get_mut(offset..offset + want_bytes).ok_or(wrong)?;
         // SAFETY: `dst` and `src` have the same length (checked) and cannot overlap (`dst`
         // is shared memory loaned to us alone); MaybeUninit<u8> has u8's layout.
         unsafe { core::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_mut_ptr().cast::<u8>(), want_bytes) };
@@ -294,7 +297,7 @@ impl Client {
         let frames = services
             .frames
             .publisher_builder()
-            .initial_max_slice_len(layout.payload_bytes)
+            .initial_max_slice_len(frame_blocks(layout.payload_bytes))
             .allocation_strategy(AllocationStrategy::Static)
             .max_loaned_samples(1)
             .create()
@@ -303,7 +306,7 @@ impl Client {
             services.frames_event.notifier_builder().create().map_err(port_error("create frames notifier", name))?;
         let results = ResultsPort::new(&services, name)?;
         // Map the whole frame pool in now, so that the camera's first frames do not fault.
-        match frames.loan_slice_uninit(layout.payload_bytes) {
+        match frames.loan_slice_uninit(frame_blocks(layout.payload_bytes)) {
             Ok(mut slot) => map_in_own_pool("frame pool", slot.payload_mut().as_ptr().cast::<u8>()),
             Err(e) => log::warn!("frame pool not pre-faulted (loan failed: {e:?})"),
         }
@@ -341,7 +344,7 @@ impl Client {
     /// [`ClientError::Transport`] when a slot is already loaned or the pool is exhausted.
     pub fn loan(&mut self) -> Result<FrameSlot, ClientError> {
         let sample =
-            self.frames.loan_slice_uninit(self.layout.payload_bytes).map_err(transport("loan a frame slot"))?;
+            self.frames.loan_slice_uninit(frame_blocks(self.layout.payload_bytes)).map_err(transport("loan a frame slot"))?;
         Ok(FrameSlot { sample, layout: self.layout })
     }
 

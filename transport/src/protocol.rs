@@ -10,6 +10,32 @@ use iceoryx2::prelude::ZeroCopySend;
 pub use dfinenet_abi::shm::*;
 pub use dfinenet_abi::{dfn_frame_result, DFN_DEPTH_F32, DFN_DEPTH_U16, DFN_RGB8, DFN_SHM_PROTOCOL_VERSION};
 
+/// One 64-byte unit of a frame payload. The payload is a slice of these rather than of bytes
+/// so that it is aligned to `DFN_SHM_PAYLOAD_ALIGNMENT` without padding: iceoryx2 pads every
+/// slice element to the payload's alignment, so a `[u8]` payload aligned to 64 would take 64
+/// bytes of shared memory per byte of frame.
+#[repr(C, align(64))]
+#[derive(Debug, Clone, Copy)]
+pub struct FrameBlock(pub [u8; DFN_SHM_PAYLOAD_ALIGNMENT]);
+
+const _: () = assert!(core::mem::size_of::<FrameBlock>() == DFN_SHM_PAYLOAD_ALIGNMENT);
+const _: () = assert!(core::mem::align_of::<FrameBlock>() == DFN_SHM_PAYLOAD_ALIGNMENT);
+
+/// iceoryx2 type name of a frame payload's element.
+pub const FRAME_BLOCK_TYPE_NAME: &str = "dfinenet::shm::FrameBlock64";
+
+// SAFETY: plain bytes, `#[repr(C)]`, no pointers or handles.
+unsafe impl ZeroCopySend for FrameBlock {
+    unsafe fn type_name() -> &'static str {
+        FRAME_BLOCK_TYPE_NAME
+    }
+}
+
+/// Blocks that hold `bytes` bytes of payload.
+pub fn frame_blocks(bytes: usize) -> usize {
+    bytes.div_ceil(DFN_SHM_PAYLOAD_ALIGNMENT)
+}
+
 /// A frame sample's header on the wire: [`dfn_shm_frame_header`] with its iceoryx2 type name.
 #[repr(transparent)]
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -22,7 +22,7 @@ use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 
 use crate::prefault::{map_in_own_pool, populate_mapping_of};
-use crate::protocol::{FrameHeader, ResultHeader};
+use crate::protocol::{FrameBlock, FrameHeader, ResultHeader};
 use crate::services::{node, port_error, Capacity, Ipc, ServiceError, Services, EVENT_SUBSCRIBER_JOINED, FRAME_BUFFER};
 
 /// iceoryx2 refused a wait, receive, loan or send; its own message went to the log.
@@ -53,7 +53,7 @@ pub struct Wake {
 /// A received frame sample, read in place; dropping it hands the sample back.
 #[derive(Debug)]
 pub struct FrameSample {
-    sample: Sample<Ipc, [u8], FrameHeader>,
+    sample: Sample<Ipc, [FrameBlock], FrameHeader>,
 }
 
 impl FrameSample {
@@ -64,7 +64,10 @@ impl FrameSample {
 
     /// The whole payload (RGB and depth planes where the header says).
     pub fn payload(&self) -> &[u8] {
-        self.sample.payload()
+        let blocks = self.sample.payload();
+        // SAFETY: FrameBlock is 64 plain bytes without padding (asserted in protocol.rs), so
+        // the blocks are exactly `64·len` readable bytes.
+        unsafe { core::slice::from_raw_parts(blocks.as_ptr().cast::<u8>(), core::mem::size_of_val(blocks)) }
     }
 }
 
@@ -98,7 +101,7 @@ pub struct ServicePorts {
     /// Clients whose frame pools are mapped in (the oldest forgotten beyond 16).
     mapped_clients: heapless::Vec<u64, 16>,
     // Ports before services before node: the drop order iceoryx2 expects.
-    frames: Subscriber<Ipc, [u8], FrameHeader>,
+    frames: Subscriber<Ipc, [FrameBlock], FrameHeader>,
     frames_listener: Listener<Ipc>,
     results: Publisher<Ipc, [f32], ResultHeader>,
     results_notifier: Notifier<Ipc>,
@@ -188,7 +191,7 @@ impl ServicePorts {
                 self.mapped_clients.remove(0);
             }
             let _ = self.mapped_clients.push(client_id);
-            if let Err(e) = populate_mapping_of(sample.payload().as_ptr(), false) {
+            if let Err(e) = populate_mapping_of(sample.payload().as_ptr().cast::<u8>(), false) {
                 log::debug!("frame pool of client {client_id:#x} not pre-faulted: {e}");
             }
         }

@@ -2,7 +2,7 @@
 //! with. `dfinenet-service` creates them (open-or-create, so a restarted service rejoins
 //! clients that still hold them); clients only open them and so inherit the service's QoS.
 //!
-//! - `<name>/frames` publish-subscribe, `[u8]` + `dfn_shm_frame_header`: safe overflow and a
+//! - `<name>/frames` publish-subscribe, `[FrameBlock]` (64-byte units) + `dfn_shm_frame_header`: safe overflow and a
 //!   subscriber buffer of 1 — the latest frame wins and a camera never blocks on a slow engine.
 //! - `<name>/results` publish-subscribe, `[f32]` + `dfn_shm_result_header`: safe overflow,
 //!   history 1 for late joiners, fan-out to several subscribers (client, planner, recorder).
@@ -13,14 +13,12 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe;
 use iceoryx2::service::port_factory::{event, publish_subscribe as publish_subscribe_factory};
 
-use dfinenet_abi::DFN_SHM_PAYLOAD_ALIGNMENT;
-
-use crate::protocol::{FrameHeader, ResultHeader};
+use crate::protocol::{FrameBlock, FrameHeader, ResultHeader};
 
 /// iceoryx2's IPC service flavour (ports are not `Send`: each stays on the thread that made it).
 pub type Ipc = ipc::Service;
 /// The frames publish-subscribe service.
-pub type FramesService = publish_subscribe_factory::PortFactory<Ipc, [u8], FrameHeader>;
+pub type FramesService = publish_subscribe_factory::PortFactory<Ipc, [FrameBlock], FrameHeader>;
 /// The results publish-subscribe service.
 pub type ResultsService = publish_subscribe_factory::PortFactory<Ipc, [f32], ResultHeader>;
 /// An event service (frame published, result published).
@@ -50,6 +48,10 @@ pub const EVENT_FRAME_PUBLISHED: EventId = EventId::new(0);
 /// service then hands over and announces at once (iceoryx2 delivers history only when the
 /// publisher updates its connections).
 pub const EVENT_SUBSCRIBER_JOINED: EventId = EventId::new(1);
+
+/// Frames the service may hold at once (one per client, answered in turn — the client
+/// answered longest ago first — so that no client starves when the engine is the bottleneck).
+pub const MAX_FRAMES_HELD: usize = 16;
 
 /// Frames a subscriber may hold unread per publisher: 1, so the newest overwrites the rest.
 pub const FRAME_BUFFER: usize = 1;
@@ -137,7 +139,7 @@ impl Services {
         let frames = frames_type(node, &frames_name)
             .enable_safe_overflow(true)
             .subscriber_max_buffer_size(FRAME_BUFFER)
-            .subscriber_max_borrowed_samples(1)
+            .subscriber_max_borrowed_samples(capacity.max_clients.clamp(1, MAX_FRAMES_HELD))
             .history_size(0)
             .max_publishers(capacity.max_clients)
             // The service, plus room for a restarted service while the dead one is cleaned up.
@@ -193,25 +195,15 @@ impl Services {
     }
 }
 
-/// The frames stream's type, the part both ends must declare alike: `[u8]` payload aligned to
-/// `DFN_SHM_PAYLOAD_ALIGNMENT` behind a `dfn_shm_frame_header`.
-fn frames_type(node: &Node<Ipc>, name: &ServiceName) -> publish_subscribe::Builder<[u8], FrameHeader, Ipc> {
-    node.service_builder(name)
-        .publish_subscribe::<[u8]>()
-        .user_header::<FrameHeader>()
-        .payload_alignment(frame_alignment())
+/// The frames stream's type, the part both ends must declare alike: a payload of 64-byte
+/// [`FrameBlock`]s (so aligned to `DFN_SHM_PAYLOAD_ALIGNMENT`) behind a `dfn_shm_frame_header`.
+fn frames_type(node: &Node<Ipc>, name: &ServiceName) -> publish_subscribe::Builder<[FrameBlock], FrameHeader, Ipc> {
+    node.service_builder(name).publish_subscribe::<[FrameBlock]>().user_header::<FrameHeader>()
 }
 
 /// The results stream's type: `[f32]` depth behind a `dfn_shm_result_header`.
 fn results_type(node: &Node<Ipc>, name: &ServiceName) -> publish_subscribe::Builder<[f32], ResultHeader, Ipc> {
     node.service_builder(name).publish_subscribe::<[f32]>().user_header::<ResultHeader>()
-}
-
-const _: () = assert!(DFN_SHM_PAYLOAD_ALIGNMENT.is_power_of_two());
-
-fn frame_alignment() -> Alignment {
-    // SAFETY: a power of two (asserted above at compile time), as `new_unchecked` requires.
-    unsafe { Alignment::new_unchecked(DFN_SHM_PAYLOAD_ALIGNMENT) }
 }
 
 /// A node (one per process side) whose name shows up in `iox2 node list`.
