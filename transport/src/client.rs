@@ -210,7 +210,12 @@ impl FrameSlot {
         let blocks = self.sample.payload_mut();
         // SAFETY: FrameBlock is 64 plain bytes without padding (asserted in protocol.rs), so
         // the blocks are exactly `64·len` bytes of memory loaned to this slot alone.
-        unsafe { core::slice::from_raw_parts_mut(blocks.as_mut_ptr().cast::<MaybeUninit<u8>>(), core::mem::size_of_val(blocks)) }
+        unsafe {
+            core::slice::from_raw_parts_mut(
+                blocks.as_mut_ptr().cast::<MaybeUninit<u8>>(),
+                core::mem::size_of_val(blocks),
+            )
+        }
     }
 
     /// Copies packed RGB8 rows (`3·width·height` bytes) into the slot.
@@ -343,8 +348,10 @@ impl Client {
     /// # Errors
     /// [`ClientError::Transport`] when a slot is already loaned or the pool is exhausted.
     pub fn loan(&mut self) -> Result<FrameSlot, ClientError> {
-        let sample =
-            self.frames.loan_slice_uninit(frame_blocks(self.layout.payload_bytes)).map_err(transport("loan a frame slot"))?;
+        let sample = self
+            .frames
+            .loan_slice_uninit(frame_blocks(self.layout.payload_bytes))
+            .map_err(transport("loan a frame slot"))?;
         Ok(FrameSlot { sample, layout: self.layout })
     }
 
