@@ -1,34 +1,19 @@
 //! `dfinenet play` against a running service: a simulated TUM folder played at its recorded
 //! rate comes back as depth PNGs, a trajectory and timings with the end-to-end latency; with
 //! no service it says how to start one. The service is this test program itself in a child
-//! process (the ignored test [`service_child`]) on the fixture models.
+//! process (the ignored test `service_child`) on the fixture models.
 
 use std::path::Path;
 use std::process::{Command, Output};
-use std::time::Duration;
 
-use dfinenet_runtime::ModelSource;
-use dfinenet_service::{Server, ServiceConfig};
 use dfinenet_sim::{Camera, SequenceConfig};
-use dfinenet_test_support::model;
-use dfinenet_test_support::service_process::{unique_name, ServiceProcess};
+use dfinenet_test_support::service_process::{start_self_as_service, unique_name};
 
 // The service child's engine reserves fixed memory, as the service binary does.
 #[global_allocator]
 static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
 
-const NAME_ENV: &str = "DFN_TEST_SERVICE_NAME";
-
-#[test]
-#[ignore = "the service child of play_writes_what_the_service_answered"]
-fn service_child() {
-    let name = std::env::var(NAME_ENV).expect("run by the play test only");
-    let config = ServiceConfig { service_name: name, pin_workers: false, stats_interval_s: 0.0, ..Default::default() };
-    let models = (ModelSource::path(model("depth.onnx")), ModelSource::path(model("pose.onnx")));
-    let mut server = Server::new(&config, models).expect("service");
-    eprintln!("serving {}", config.service_name);
-    server.run(Duration::ZERO).expect("serve");
-}
+dfinenet_test_support::service_child_test!();
 
 fn play(input: &Path, out: &Path, name: &str) -> Output {
     Command::new(env!("CARGO_BIN_EXE_dfinenet"))
@@ -55,9 +40,7 @@ fn play_writes_what_the_service_answered() {
     let err = String::from_utf8_lossy(&absent.stderr);
     assert!(err.contains("start it first"), "{err}");
 
-    let mut command = Command::new(std::env::current_exe().unwrap());
-    command.args(["service_child", "--exact", "--ignored", "--nocapture", "--test-threads", "1"]).env(NAME_ENV, &name);
-    let _service = ServiceProcess::start(command, &name);
+    let _service = start_self_as_service(&name, None);
     let out = dir.path().join("out");
     let played = play(&input, &out, &name);
     let stdout = String::from_utf8_lossy(&played.stdout);

@@ -402,10 +402,9 @@ impl Engine {
     /// engine's state (previous frame, trajectory, timestamps) is exactly as before the call,
     /// and the next good frame is processed.
     ///
-    /// The phases, each its own method: [`admit`](Self::admit) (every check, no state
-    /// touched), [`prepare_and_start`](Self::prepare_and_start) (inputs, both workers started),
-    /// [`collect`](Self::collect) (both workers joined), [`depth_and_pose`](Self::depth_and_pose)
-    /// (depth out, pose refined), [`commit`](Self::commit) (the only state change).
+    /// The phases, each its own private method: `admit` (every check, no state touched),
+    /// `prepare_and_start` (inputs, both workers started), `collect` (both workers joined),
+    /// `depth_and_pose` (depth out, pose refined), `commit` (the only state change).
     ///
     /// # Errors
     /// [`EngineError::Frame`] for a frame or buffer that breaks a rule (each rule has its

@@ -142,3 +142,53 @@ pub fn assert_same_result(got: &dfn_frame_result, expected: &dfn_frame_result, k
     (got.timings, expected.timings) = (Default::default(), Default::default());
     assert_eq!(got, expected, "poses and flags of frame {k}");
 }
+
+/// The service name a child made by [`start_self_as_service`] serves.
+pub const SERVICE_NAME_ENV: &str = "DFN_TEST_SERVICE_NAME";
+/// The `max_width` such a child's service accepts (default: the service's).
+pub const SERVICE_MAX_WIDTH_ENV: &str = "DFN_TEST_SERVICE_MAX_WIDTH";
+
+/// This test program again, as a service serving `name` (optionally refusing frames wider than
+/// `max_width`): it runs the ignored test `service_child` that [`service_child_test!`](crate::service_child_test)
+/// defines in the calling test file. A real service process that the test can SIGKILL,
+/// without the binary of another package.
+pub fn start_self_as_service(name: &str, max_width: Option<u32>) -> ServiceProcess {
+    let mut command = Command::new(std::env::current_exe().unwrap());
+    command.args(["service_child", "--exact", "--ignored", "--nocapture", "--test-threads", "1"]);
+    command.env(SERVICE_NAME_ENV, name);
+    if let Some(w) = max_width {
+        command.env(SERVICE_MAX_WIDTH_ENV, w.to_string());
+    }
+    ServiceProcess::start(command, name)
+}
+
+/// Defines the ignored test `service_child`: `dfinenet_service::Server` on the fixture models,
+/// serving the name in [`SERVICE_NAME_ENV`] until killed — the child of
+/// [`start_self_as_service`]. The calling crate depends on `dfinenet-service` and
+/// `dfinenet-runtime` (this crate does not, so that the service can use it).
+#[macro_export]
+macro_rules! service_child_test {
+    () => {
+        #[test]
+        #[ignore = "the dfinenet-service child of this program's tests (start_self_as_service)"]
+        fn service_child() {
+            use $crate::service_process::{SERVICE_MAX_WIDTH_ENV, SERVICE_NAME_ENV};
+            let mut config = ::dfinenet_service::ServiceConfig {
+                service_name: std::env::var(SERVICE_NAME_ENV).expect("run by start_self_as_service only"),
+                pin_workers: false,
+                stats_interval_s: 0.0,
+                ..Default::default()
+            };
+            if let Ok(w) = std::env::var(SERVICE_MAX_WIDTH_ENV) {
+                config.max_width = w.parse().expect("a width");
+            }
+            let models = (
+                ::dfinenet_runtime::ModelSource::path($crate::model("depth.onnx")),
+                ::dfinenet_runtime::ModelSource::path($crate::model("pose.onnx")),
+            );
+            let mut server = ::dfinenet_service::Server::new(&config, models).expect("service");
+            eprintln!("serving {}", config.service_name);
+            server.run(std::time::Duration::ZERO).expect("serve");
+        }
+    };
+}

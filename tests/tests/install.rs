@@ -83,27 +83,21 @@ fn installed_library_builds_with_cmake_and_pkg_config() {
             }
         })
         .collect();
-    let exe = dir.path().join("pkg-config-static");
-    run(Command::new("cc")
-        .args(["-std=c11", "-Wall", "-Wextra", "-Wpedantic", "-Werror"])
-        .args(pkg_config(&["--cflags", "dfinenet"]))
-        .arg(source.join("consumer.c"))
-        .arg("-o")
-        .arg(&exe)
-        .args(&static_libs)
-        .arg("-lm"));
-    let out = run_consumer(&exe, None);
+    let pkg_config_build = |name: &str, libs: &[String]| {
+        let exe = dir.path().join(name);
+        run(Command::new("cc")
+            .args(["-std=c11", "-Wall", "-Wextra", "-Wpedantic", "-Werror"])
+            .args(pkg_config(&["--cflags", "dfinenet"]))
+            .arg(source.join("consumer.c"))
+            .arg("-o")
+            .arg(&exe)
+            .args(libs)
+            .arg("-lm"));
+        exe
+    };
+    let out = run_consumer(&pkg_config_build("pkg-config-static", &static_libs), None);
     eprintln!("pkg-config --static:\n{out}");
-
-    let exe = dir.path().join("pkg-config-shared");
-    run(Command::new("cc")
-        .args(["-std=c11", "-Wall", "-Wextra", "-Wpedantic", "-Werror"])
-        .args(pkg_config(&["--cflags", "dfinenet"]))
-        .arg(source.join("consumer.c"))
-        .arg("-o")
-        .arg(&exe)
-        .args(pkg_config(&["--libs", "dfinenet"]))
-        .arg("-lm"));
-    let out = run_consumer(&exe, Some(&prefix.join("lib")));
+    let shared = pkg_config_build("pkg-config-shared", &pkg_config(&["--libs", "dfinenet"]));
+    let out = run_consumer(&shared, Some(&prefix.join("lib")));
     eprintln!("pkg-config (shared):\n{out}");
 }

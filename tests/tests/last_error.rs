@@ -4,44 +4,17 @@
 //! wrong bug).
 //!
 //! The service the client and observer talk to is this test program itself in a child
-//! process (the ignored test [`service_child`]), running `dfinenet_service::Server`: a real
+//! process (the ignored test `service_child`), running `dfinenet_service::Server`: a real
 //! service that the test can kill with SIGKILL, with no binary of another package to find.
 
 use std::ffi::{c_char, CStr, CString};
-use std::process::Command;
 use std::ptr::{null, null_mut};
-use std::time::Duration;
 
 use dfinenet_ffi::*;
-use dfinenet_runtime::ModelSource;
-use dfinenet_service::{Server, ServiceConfig};
 use dfinenet_test_support::model;
-use dfinenet_test_support::service_process::{unique_name, ServiceProcess};
+use dfinenet_test_support::service_process::{start_self_as_service, unique_name};
 
-/// The service name the child serves (set only in the child).
-const SERVICE_NAME_ENV: &str = "DFN_TEST_SERVICE_NAME";
-
-/// The child's side: serves the fixture models under the name in [`SERVICE_NAME_ENV`] until
-/// killed. Ignored, so a plain test run skips it; [`start_service`] runs it.
-#[test]
-#[ignore = "the service child of client_and_observer_failures_set_their_own_text"]
-fn service_child() {
-    let name = std::env::var(SERVICE_NAME_ENV).expect("run by start_service only");
-    let config = ServiceConfig { service_name: name, pin_workers: false, stats_interval_s: 0.0, ..Default::default() };
-    let models = (ModelSource::path(model("depth.onnx")), ModelSource::path(model("pose.onnx")));
-    let mut server = Server::new(&config, models).expect("service");
-    eprintln!("serving {}", config.service_name);
-    server.run(Duration::ZERO).expect("serve");
-}
-
-/// This test program as a service process, serving `name`.
-fn start_service(name: &str) -> ServiceProcess {
-    let mut command = Command::new(std::env::current_exe().unwrap());
-    command
-        .args(["service_child", "--exact", "--ignored", "--nocapture", "--test-threads", "1"])
-        .env(SERVICE_NAME_ENV, name);
-    ServiceProcess::start(command, name)
-}
+dfinenet_test_support::service_child_test!();
 
 #[global_allocator]
 static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
@@ -125,7 +98,7 @@ fn engine_failures_set_their_own_text() {
 #[test]
 fn client_and_observer_failures_set_their_own_text() {
     let name = unique_name("last-error");
-    let mut service = start_service(&name);
+    let mut service = start_self_as_service(&name, None);
     let service_name = CString::new(name.as_str()).unwrap();
     let mut err = [0 as c_char; DFN_ERROR_MAX_LEN];
     let mut client = null_mut();

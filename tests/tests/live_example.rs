@@ -5,52 +5,21 @@
 //! frames larger than the service's sensor, and the service killed under the planner.
 //!
 //! The service is this test program itself in a child process (the ignored test
-//! [`service_child`]), running `dfinenet_service::Server` on the fixture models.
+//! `service_child`), running `dfinenet_service::Server` on the fixture models.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use dfinenet_runtime::ModelSource;
-use dfinenet_service::{Server, ServiceConfig};
 use dfinenet_sim::{Camera, SequenceConfig};
 use dfinenet_test_support::c_build::{compile, static_library, workspace};
-use dfinenet_test_support::model;
-use dfinenet_test_support::service_process::{unique_name, ServiceProcess};
+use dfinenet_test_support::service_process::{start_self_as_service, unique_name};
 
 // The service child's engine reserves fixed memory, as the service binary does.
 #[global_allocator]
 static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
 
-const NAME_ENV: &str = "DFN_TEST_SERVICE_NAME";
-const MAX_WIDTH_ENV: &str = "DFN_TEST_SERVICE_MAX_WIDTH";
-
-#[test]
-#[ignore = "the service child of the live example tests"]
-fn service_child() {
-    let mut config = ServiceConfig {
-        service_name: std::env::var(NAME_ENV).expect("run by start_service only"),
-        pin_workers: false,
-        stats_interval_s: 0.0,
-        ..Default::default()
-    };
-    if let Ok(w) = std::env::var(MAX_WIDTH_ENV) {
-        config.max_width = w.parse().unwrap();
-    }
-    let models = (ModelSource::path(model("depth.onnx")), ModelSource::path(model("pose.onnx")));
-    let mut server = Server::new(&config, models).expect("service");
-    eprintln!("serving {}", config.service_name);
-    server.run(Duration::ZERO).expect("serve");
-}
-
-fn start_service(name: &str, max_width: Option<u32>) -> ServiceProcess {
-    let mut command = Command::new(std::env::current_exe().unwrap());
-    command.args(["service_child", "--exact", "--ignored", "--nocapture", "--test-threads", "1"]).env(NAME_ENV, name);
-    if let Some(w) = max_width {
-        command.env(MAX_WIDTH_ENV, w.to_string());
-    }
-    ServiceProcess::start(command, name)
-}
+dfinenet_test_support::service_child_test!();
 
 /// Both example programs, built once per test.
 fn programs(dir: &Path) -> (PathBuf, PathBuf) {
@@ -93,7 +62,7 @@ fn camera_and_planner_run_against_a_live_service() {
     let (ok, _, err) = output(Command::new(&camera).arg(&name).arg(&folder));
     assert!(!ok && err.contains("cannot connect"), "{err}");
 
-    let mut service = start_service(&name, None);
+    let mut service = start_self_as_service(&name, None);
     let planner_run = Command::new(&planner).args([name.as_str(), "12"]).stdout(Stdio::piped()).spawn().unwrap();
     std::thread::sleep(Duration::from_millis(300));
     let (ok, out, _) = output(Command::new(&camera).arg(&name).arg(&folder));
@@ -121,7 +90,7 @@ fn frames_larger_than_the_service_sensor_are_refused_with_a_reason() {
     let (camera, _) = programs(dir.path());
     let folder = sequence(dir.path());
     let name = unique_name("live-small");
-    let _service = start_service(&name, Some(100));
+    let _service = start_self_as_service(&name, Some(100));
     let (ok, out, _) = output(Command::new(&camera).arg(&name).arg(&folder).args(["depth.txt", "3"]));
     assert!(ok, "{out}");
     assert!(out.contains("refused") && out.contains("max_width"), "{out}");
