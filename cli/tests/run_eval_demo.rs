@@ -210,3 +210,82 @@ fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+/// The same folder with every RGB frame re-encoded as a JPEG file (quality 95, the list
+/// rewritten): what a robot's recorder or a downloaded dataset often holds.
+fn as_jpeg(seq: &Path, dir: &Path) -> PathBuf {
+    let out = dir.join("seq_jpeg");
+    std::fs::create_dir_all(out.join("rgb")).unwrap();
+    for entry in std::fs::read_dir(seq).unwrap() {
+        let entry = entry.unwrap();
+        if entry.file_type().unwrap().is_file() {
+            std::fs::copy(entry.path(), out.join(entry.file_name())).unwrap();
+        } else if entry.file_name() != "rgb" {
+            let to = out.join(entry.file_name());
+            std::fs::create_dir_all(&to).unwrap();
+            for f in std::fs::read_dir(entry.path()).unwrap() {
+                let f = f.unwrap();
+                std::fs::copy(f.path(), to.join(f.file_name())).unwrap();
+            }
+        }
+    }
+    for f in std::fs::read_dir(seq.join("rgb")).unwrap() {
+        let path = f.unwrap().path();
+        let image = dfinenet_sim::tum::read_png(&path).unwrap();
+        let rgb: Vec<u8> = image.samples.iter().map(|&v| v as u8).collect();
+        let name = path.file_stem().unwrap().to_str().unwrap().to_owned() + ".jpg";
+        let encoder = jpeg_encoder::Encoder::new_file(out.join("rgb").join(name), 95).unwrap();
+        encoder.encode(&rgb, image.width as u16, image.height as u16, jpeg_encoder::ColorType::Rgb).unwrap();
+    }
+    let list = std::fs::read_to_string(seq.join("rgb.txt")).unwrap().replace(".png", ".jpg");
+    std::fs::write(out.join("rgb.txt"), list).unwrap();
+    if seq.join("associations.txt").exists() {
+        let assoc = std::fs::read_to_string(seq.join("associations.txt")).unwrap();
+        let assoc: String = assoc
+            .lines()
+            .map(|l| {
+                let mut w: Vec<String> = l.split_whitespace().map(str::to_owned).collect();
+                if !l.starts_with('#') && w.len() >= 2 {
+                    w[1] = w[1].replace(".png", ".jpg");
+                }
+                w.join(" ") + "\n"
+            })
+            .collect();
+        std::fs::write(out.join("associations.txt"), assoc).unwrap();
+    }
+    out
+}
+
+/// Predicted depth of one `run` output folder, metres, frame by frame.
+fn run_depths(out: &Path) -> Vec<Vec<f32>> {
+    let list = std::fs::read_to_string(out.join("depth.txt")).unwrap();
+    list.lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| {
+            let file = l.split_whitespace().nth(1).unwrap();
+            let image = dfinenet_sim::tum::read_png(&out.join(file)).unwrap();
+            image.samples.iter().map(|&v| f32::from(v) / 5000.0).collect()
+        })
+        .collect()
+}
+
+#[test]
+fn jpeg_rgb_gives_the_depth_of_png_rgb() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = sequence(dir.path());
+    let jpeg = as_jpeg(&seq, dir.path());
+    assert!(std::fs::read_to_string(jpeg.join("rgb.txt")).unwrap().contains(".jpg"));
+    let (out_png, out_jpeg) = (dir.path().join("run_png"), dir.path().join("run_jpeg"));
+    ok(&dfinenet(&["run", "--input", s(&seq), "--out", s(&out_png), "--sensor", "paper", "--quiet"]));
+    ok(&dfinenet(&["run", "--input", s(&jpeg), "--out", s(&out_jpeg), "--sensor", "paper", "--quiet"]));
+    let (a, b) = (run_depths(&out_png), run_depths(&out_jpeg));
+    assert_eq!(a.len(), 8);
+    assert_eq!(a.len(), b.len());
+    for (k, (a, b)) in a.iter().zip(&b).enumerate() {
+        let mean = a.iter().sum::<f32>() / a.len() as f32;
+        let mean_abs_diff = a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;
+        // JPEG at quality 95 moves pixels by a few levels; the depth may follow the image a
+        // little, never by more than 2 % of the scene's depth on average.
+        assert!(mean_abs_diff < 0.02 * mean, "frame {k}: mean |png - jpeg| {mean_abs_diff} m, mean depth {mean} m");
+    }
+}
