@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 use dfinenet_runtime::abi::{DFN_DEPTH_F32, DFN_STATUS_OK};
-use dfinenet_runtime::nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use dfinenet_runtime::isometry_from_c;
 use dfinenet_runtime::pose::write_tum_line;
 use dfinenet_sim::tum::write_gray16;
 use dfinenet_transport::{Client, ClientConfig, ClientError, FrameInfo};
@@ -60,12 +60,6 @@ pub struct PlaySummary {
     pub end_to_end_ms: Latency,
     /// The engine's own time per answered frame, ms.
     pub engine_ms: Latency,
-}
-
-fn isometry(p: &dfinenet_runtime::abi::dfn_pose) -> Isometry3<f64> {
-    let [x, y, z, w] = p.quaternion_xyzw;
-    let [tx, ty, tz] = p.translation_m;
-    Isometry3::from_parts(Translation3::new(tx, ty, tz), UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)))
 }
 
 pub fn run(args: PlayArgs) -> Result<(), Box<dyn std::error::Error>> {
@@ -160,7 +154,7 @@ pub fn execute(args: &PlayArgs) -> Result<PlaySummary, String> {
         let encoded = dfinenet_sim::sequence::encode_depth(result.depth(), factor);
         write_gray16(&depth_dir.join(&name), hd.depth_width, hd.depth_height, &encoded).map_err(|e| e.to_string())?;
         let _ = writeln!(depth_list, "{stamp} depth/{name}");
-        let _ = write_tum_line(&mut trajectory, f.timestamp_s, &isometry(&hd.result.world_from_current));
+        let _ = write_tum_line(&mut trajectory, f.timestamp_s, &isometry_from_c(&hd.result.world_from_current));
         trajectory.push('\n');
     }
     let write = |name: &str, text: &str| {

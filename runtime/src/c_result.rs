@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use dfinenet_abi::{dfn_frame_result, dfn_pose, dfn_pose_refine, dfn_timings};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 use crate::align::AlignQuality;
 use crate::engine::{FrameResult, StageTimings};
@@ -15,6 +15,14 @@ use crate::pose::{quaternion_xyzw, to_row_major};
 fn c_pose(p: &Isometry3<f64>) -> dfn_pose {
     let t = p.translation.vector;
     dfn_pose { matrix_row_major: to_row_major(p), translation_m: [t.x, t.y, t.z], quaternion_xyzw: quaternion_xyzw(p) }
+}
+
+/// A pose as the C ABI carries it, back to `T` (from its translation and quaternion): what a
+/// reader of result samples (`dfinenet play`) needs.
+pub fn isometry_from_c(p: &dfn_pose) -> Isometry3<f64> {
+    let [x, y, z, w] = p.quaternion_xyzw;
+    let [tx, ty, tz] = p.translation_m;
+    Isometry3::from_parts(Translation3::new(tx, ty, tz), UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)))
 }
 
 fn micros(d: Duration) -> u32 {
@@ -65,5 +73,18 @@ impl FrameResult {
             timings: self.timings.to_c(),
             pose_refine: self.pose_refine.to_c(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pose_survives_the_c_form() {
+        let t = crate::pose::isometry_from_vec6(&[0.1, -0.2, 0.3, 0.05, -0.4, 0.2]);
+        let back = isometry_from_c(&c_pose(&t));
+        assert!((back.translation.vector - t.translation.vector).norm() < 1e-12);
+        assert!(back.rotation.angle_to(&t.rotation) < 1e-9);
     }
 }

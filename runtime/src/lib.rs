@@ -47,6 +47,7 @@ pub mod profile;
 mod thread_stats;
 mod worker;
 
+pub use c_result::isometry_from_c;
 pub use dfinenet_abi as abi;
 pub use engine::{DepthOut, Engine, EngineConfig, FrameFlags, FrameResult, StageTimings};
 pub use error::{EngineError, FrameError, GraphKind, ModelError};
