@@ -322,11 +322,11 @@ typedef struct dfn_timings {
    */
   uint32_t pose_graph_us;
   /**
-   * Depth copy/resampling, pose refinement and chaining.
+   * After both graphs: depth copy/resampling and pose chaining.
    */
   uint32_t postprocess_us;
   /**
-   * Of `postprocess_us`: the pose refinement (0 when it did not run).
+   * The pose refinement, run while the depth graph runs (0 when it did not run).
    */
   uint32_t pose_refine_us;
   /**

@@ -54,9 +54,9 @@ pub struct dfn_timings {
     pub depth_graph_us: u32,
     /// Pose graph run (0 without a previous frame).
     pub pose_graph_us: u32,
-    /// Depth copy/resampling, pose refinement and chaining.
+    /// After both graphs: depth copy/resampling and pose chaining.
     pub postprocess_us: u32,
-    /// Of `postprocess_us`: the pose refinement (0 when it did not run).
+    /// The pose refinement, run while the depth graph runs (0 when it did not run).
     pub pose_refine_us: u32,
     /// The whole call.
     pub total_us: u32,

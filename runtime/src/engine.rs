@@ -13,7 +13,7 @@ use crate::memory::{self, MemoryStats};
 use crate::model::{GraphRunner, LoadedGraph, ModelSource};
 use crate::pose::{isometry_from_vec6, Trajectory};
 use crate::preprocess;
-use crate::thread_stats::{FrameThreads, Snapshot};
+use crate::thread_stats::{FrameThreads, Snapshot, ThreadCounters};
 use crate::worker::{worker_cores, Job, Worker};
 
 /// How to build an [`Engine`].
@@ -107,10 +107,10 @@ pub struct StageTimings {
     pub depth_graph: Duration,
     /// Pose graph run (pose worker); zero when there was no previous frame.
     pub pose_graph: Duration,
-    /// Copy of depth out, resampling to sensor resolution, pose chaining (the pose
-    /// refinement included).
+    /// After both graphs: copy of depth out, resampling to sensor resolution, pose chaining.
     pub postprocess: Duration,
-    /// Of `postprocess`: the pose refinement (direct alignment); zero when it did not run.
+    /// The pose refinement (direct alignment), on the calling thread after the pose graph
+    /// and while the depth graph runs; zero when it did not run.
     pub pose_refine: Duration,
     /// Whole call.
     pub total: Duration,
@@ -158,12 +158,19 @@ struct Admission {
     rejected_depth_px: u32,
 }
 
-/// What [`Engine::prepare_and_start`] started, with its failures kept for
-/// [`Engine::collect`]; `pose` is `None` when the pose graph had nothing to run on.
+/// What [`Engine::prepare_and_start`] started, with its failures kept until both workers
+/// are joined; `pose` is `None` when the pose graph had nothing to run on.
 struct Started {
     depth: Result<(), EngineError>,
     pose: Option<Result<(), EngineError>>,
     model_valid_depth_px: u32,
+}
+
+/// What the pose worker gave back.
+struct PoseDone {
+    elapsed: Duration,
+    counters: ThreadCounters,
+    vec6: [f32; 6],
 }
 
 /// What both graphs gave back.
@@ -403,8 +410,9 @@ impl Engine {
     /// and the next good frame is processed.
     ///
     /// The phases, each its own private method: `admit` (every check, no state touched),
-    /// `prepare_and_start` (inputs, both workers started), `collect` (both workers joined),
-    /// `depth_and_pose` (depth out, pose refined), `commit` (the only state change).
+    /// `prepare_and_start` (inputs, both workers started), `collect_pose`, `refine_pose`
+    /// (while the depth graph runs), `collect_depth`, `graphs` (failures of either),
+    /// `depth_out`, `commit` (the only state change).
     ///
     /// # Errors
     /// [`EngineError::Frame`] for a frame or buffer that breaks a rule (each rule has its
@@ -420,10 +428,18 @@ impl Engine {
         let started = self.prepare_and_start(frame, &admission);
         let preprocessed = Instant::now();
         let model_valid_depth_px = started.model_valid_depth_px;
-        let mut graphs = self.collect(started)?;
+        // The pose graph is joined first: the refinement needs its answer and the previous
+        // frame's depth, not this frame's, so it runs on the caller's core while the depth
+        // graph is still running on its own (docs/design.md §3, "Threads").
+        let pose = self.collect_pose(started.pose);
+        let refine_started = Instant::now();
+        let (prev_from_current, pose_refine) =
+            self.refine_pose(frame, &mut admission, pose.as_ref().ok().and_then(Option::as_ref));
+        let pose_refine_time = refine_started.elapsed();
+        let depth = self.collect_depth(started.depth);
+        let mut graphs = self.graphs(depth, pose)?;
         let collected = Instant::now();
-        let (prev_from_current, pose_refine, pose_refine_time) =
-            self.depth_and_pose(frame, out, &mut admission, &graphs.pose_vec6)?;
+        self.depth_out(frame, out)?;
         // A frame that needed more than the fixed arena fails loudly (design §8).
         self.check_fixed_memory("a frame", overflows_before)?;
         let world_from_current = self.commit(frame, &prev_from_current);
@@ -492,7 +508,7 @@ impl Engine {
 
     /// Phase 2: the depth graph's inputs, then the depth worker started; the pose inputs are
     /// prepared while it runs, then the pose worker started (when there is a previous frame).
-    /// Failures are kept, not returned: [`collect`](Self::collect) must join whatever started.
+    /// Failures are kept, not returned: whatever started must be joined first.
     fn prepare_and_start(&mut self, frame: &Frame<'_>, admission: &Admission) -> Started {
         let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
         let input_scale = self.metadata.input_scale;
@@ -526,52 +542,80 @@ impl Engine {
         Started { depth, pose, model_valid_depth_px }
     }
 
-    /// Phase 3: joins whatever [`prepare_and_start`](Self::prepare_and_start) started —
-    /// before looking at any error, so no job is left running — and reads the pose vector.
-    fn collect(&mut self, started: Started) -> Result<Graphs, EngineError> {
-        let depth_done = started.depth.and_then(|()| self.depth.finish());
-        let pose_done = started.pose.map(|s| s.and_then(|()| self.pose.finish()));
-        let mut threads = FrameThreads::default();
-        let depth_graph = match depth_done {
-            Ok((elapsed, counters)) => {
-                threads.depth = counters;
-                elapsed
-            }
-            Err(e) => return Err(self.note_failure(e)),
-        };
-        let mut pose_vec6 = [0.0f32; 6];
-        let pose_graph = match pose_done {
-            None => Duration::ZERO,
-            Some(Err(e)) => return Err(self.note_failure(e)),
-            Some(Ok((elapsed, counters))) => {
-                threads.pose = counters;
-                let raw = self.pose.job_mut()?.0.output();
-                for (dst, src) in pose_vec6.iter_mut().zip(raw) {
-                    *dst = *src;
-                }
-                if !pose_vec6.iter().all(|v| v.is_finite()) {
-                    return Err(EngineError::Inference {
-                        graph: GraphKind::Pose,
-                        detail: "the pose graph returned non-finite values".into(),
-                    });
-                }
-                elapsed
-            }
-        };
-        Ok(Graphs { depth_graph, pose_graph, pose_vec6, threads })
+    /// Phase 3: joins the pose worker, if it was started, and reads the pose vector. A failure
+    /// is kept, not returned, until the depth worker is joined too (see [`graphs`](Self::graphs)).
+    fn collect_pose(&mut self, started: Option<Result<(), EngineError>>) -> Result<Option<PoseDone>, EngineError> {
+        let Some(started) = started else { return Ok(None) };
+        let (elapsed, counters) = started.and_then(|()| self.pose.finish())?;
+        let mut vec6 = [0.0f32; 6];
+        for (dst, src) in vec6.iter_mut().zip(self.pose.job_mut()?.0.output()) {
+            *dst = *src;
+        }
+        if !vec6.iter().all(|v| v.is_finite()) {
+            return Err(EngineError::Inference {
+                graph: GraphKind::Pose,
+                detail: "the pose graph returned non-finite values".into(),
+            });
+        }
+        Ok(Some(PoseDone { elapsed, counters, vec6 }))
     }
 
-    /// Phase 4: depth copied (and resampled to sensor resolution) into `out`; the pose graph's
-    /// estimate refined by direct alignment when there is a previous frame. Returns
-    /// `T_prev←cur`, how the refinement went and its time. The aligner's new frame is staged,
-    /// not yet committed.
-    fn depth_and_pose(
+    /// Phase 4, while the depth graph runs: the pose graph's estimate (`None`: no previous
+    /// frame, or the pose graph failed and the frame will too) refined by direct alignment
+    /// when there is a previous frame. Returns `T_prev←cur` and how the refinement went.
+    fn refine_pose(
         &mut self,
         frame: &Frame<'_>,
-        out: &mut DepthOut<'_>,
         admission: &mut Admission,
-        pose_vec6: &[f32; 6],
-    ) -> Result<(Isometry3<f64>, AlignQuality, Duration), EngineError> {
+        pose: Option<&PoseDone>,
+    ) -> (Isometry3<f64>, AlignQuality) {
+        let network = match (admission.use_previous, pose) {
+            (true, Some(pose)) => isometry_from_vec6(&pose.vec6),
+            _ => Isometry3::identity(),
+        };
+        let mut quality = AlignQuality::default();
+        let mut prev_from_current = network;
+        if let (Some(aligner), true, Some(_)) = (self.aligner.as_mut(), admission.use_previous, pose) {
+            if aligner.has_previous() {
+                let k = frame.intrinsics.scaled(frame.size(), self.metadata.pose_size);
+                (prev_from_current, quality) = aligner.align(&k, &network, &self.last_motion);
+                if !quality.refined {
+                    admission.flags |= FrameFlags::POSE_NOT_REFINED;
+                }
+            }
+        }
+        (prev_from_current, quality)
+    }
+
+    /// Phase 5: joins the depth worker.
+    fn collect_depth(&mut self, started: Result<(), EngineError>) -> Result<(Duration, ThreadCounters), EngineError> {
+        started.and_then(|()| self.depth.finish())
+    }
+
+    /// Both workers are joined: their failures, depth first, else what both gave back.
+    fn graphs(
+        &mut self,
+        depth: Result<(Duration, ThreadCounters), EngineError>,
+        pose: Result<Option<PoseDone>, EngineError>,
+    ) -> Result<Graphs, EngineError> {
+        let (depth_graph, depth_counters) = depth.map_err(|e| self.note_failure(e))?;
+        let pose = pose.map_err(|e| self.note_failure(e))?;
+        let threads = FrameThreads {
+            depth: depth_counters,
+            pose: pose.as_ref().map(|p| p.counters).unwrap_or_default(),
+            ..FrameThreads::default()
+        };
+        Ok(Graphs {
+            depth_graph,
+            pose_graph: pose.as_ref().map_or(Duration::ZERO, |p| p.elapsed),
+            pose_vec6: pose.map_or([0.0; 6], |p| p.vec6),
+            threads,
+        })
+    }
+
+    /// Phase 6: depth copied (and resampled to sensor resolution) into `out`; the aligner
+    /// gets this frame's depth, staged for the next frame, not yet committed.
+    fn depth_out(&mut self, frame: &Frame<'_>, out: &mut DepthOut<'_>) -> Result<(), EngineError> {
         let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
         let depth = self.depth.job_mut()?.0.output();
         for (dst, src) in out.model_res.iter_mut().zip(depth) {
@@ -581,25 +625,13 @@ impl Engine {
             let (sw, sh) = (frame.rgb.width as usize, frame.rgb.height as usize);
             preprocess::resample_plane(depth, dw, dh, sensor, sw, sh);
         }
-
-        let network = if admission.use_previous { isometry_from_vec6(pose_vec6) } else { Isometry3::identity() };
-        let refine_started = Instant::now();
-        let mut quality = AlignQuality::default();
-        let mut prev_from_current = network;
         if let Some(aligner) = self.aligner.as_mut() {
-            if admission.use_previous && aligner.has_previous() {
-                let k = frame.intrinsics.scaled(frame.size(), self.metadata.pose_size);
-                (prev_from_current, quality) = aligner.align(&k, &network, &self.last_motion);
-                if !quality.refined {
-                    admission.flags |= FrameFlags::POSE_NOT_REFINED;
-                }
-            }
             aligner.set_current_depth(depth, dw, dh);
         }
-        Ok((prev_from_current, quality, refine_started.elapsed()))
+        Ok(())
     }
 
-    /// Phase 5, the only one that changes the engine's state: this frame becomes the previous
+    /// Phase 7, the only one that changes the engine's state: this frame becomes the previous
     /// one, its motion the next prior, the trajectory grows. Returns `T_world←cur`.
     fn commit(&mut self, frame: &Frame<'_>, prev_from_current: &Isometry3<f64>) -> Isometry3<f64> {
         if let Some(aligner) = self.aligner.as_mut() {

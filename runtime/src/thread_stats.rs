@@ -60,7 +60,8 @@ impl Snapshot {
 /// The three threads of one frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct FrameThreads {
-    /// The thread that called `Engine::process` (preprocessing, waiting, postprocessing).
+    /// The thread that called `Engine::process` (preprocessing, the pose refinement, waiting,
+    /// postprocessing).
     pub caller: ThreadCounters,
     /// The depth worker, over its graph run.
     pub depth: ThreadCounters,

@@ -174,8 +174,8 @@ impl Driver {
     }
 
     /// Runs one frame; returns the time inside the graphs (the whole call minus our pre- and
-    /// postprocessing) and the pose refinement's time, when the API reports stage timings
-    /// (the Rust API).
+    /// postprocessing), the pose refinement's time and our own stages' (pre- plus
+    /// postprocessing), when the API reports stage timings (the Rust API).
     fn process(
         &mut self,
         f: &Recorded,
@@ -183,7 +183,7 @@ impl Driver {
         h: u32,
         ts: u64,
         out: &mut [f32],
-    ) -> Result<Option<(Duration, Duration, FrameThreads)>, String> {
+    ) -> Result<Option<(Duration, Duration, Duration, FrameThreads)>, String> {
         let intrinsics = Intrinsics {
             fx_px: 517.3 * f64::from(w) / 640.0,
             fy_px: 516.5 * f64::from(h) / 480.0,
@@ -201,7 +201,8 @@ impl Driver {
                 e.process(&frame, &mut DepthOut { model_res: out, sensor_res: None })
                     .map(|r| {
                         let t = r.timings;
-                        Some((t.total.saturating_sub(t.preprocess + t.postprocess), t.pose_refine, r.threads))
+                        let ours = t.preprocess + t.postprocess;
+                        Some((t.total.saturating_sub(ours), t.pose_refine, ours, r.threads))
                     })
                     .map_err(|e| e.to_string())
             }
@@ -270,6 +271,9 @@ struct RunStats {
     /// The pose refinement (direct alignment, on the calling thread), Rust API only.
     pose_refine_p50_ms: Option<f64>,
     pose_refine_p99_ms: Option<f64>,
+    /// Our own stages: checks, resampling, normalisation, depth copy out, pose chaining.
+    stages_p50_ms: Option<f64>,
+    stages_p99_ms: Option<f64>,
     cpu_ms_per_frame: f64,
     /// Where the slow frames' time went (Rust API only).
     tail: Option<TailCauses>,
@@ -359,6 +363,9 @@ struct Report {
     /// The pose refinement: median of the runs' p50, worst of their p99.
     pose_refine_p50_ms: Option<f64>,
     pose_refine_p99_ms: Option<f64>,
+    /// Our own stages (pre- plus postprocessing): median of the runs' p50, worst of their p99.
+    stages_p50_ms: Option<f64>,
+    stages_p99_ms: Option<f64>,
     p999_ms: f64,
     max_ms: f64,
     /// Median over the runs.
@@ -399,6 +406,7 @@ fn measure(
     let mut hist = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
     let mut graphs = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
     let mut refine = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
+    let mut stages = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
     let mut per_frame: Vec<(u64, FrameThreads)> = Vec::with_capacity(frames as usize);
     let cpu0 = process_cpu_seconds();
     let start = Instant::now();
@@ -414,9 +422,10 @@ fn measure(
         let inside = driver.process(&recorded[k as usize % recorded.len()], w, h, *ts, out)?;
         let us = t0.elapsed().as_micros().max(1) as u64;
         hist.record(us)?;
-        if let Some((g, r, threads)) = inside {
+        if let Some((g, r, ours, threads)) = inside {
             graphs.record(g.as_micros().max(1) as u64)?;
             refine.record(r.as_micros().max(1) as u64)?;
+            stages.record(ours.as_micros().max(1) as u64)?;
             per_frame.push((us, threads));
         }
     }
@@ -451,6 +460,8 @@ fn measure(
         graphs_p99_ms: (!graphs.is_empty()).then(|| graphs.value_at_quantile(0.99) as f64 / 1000.0),
         pose_refine_p50_ms: (!refine.is_empty()).then(|| refine.value_at_quantile(0.5) as f64 / 1000.0),
         pose_refine_p99_ms: (!refine.is_empty()).then(|| refine.value_at_quantile(0.99) as f64 / 1000.0),
+        stages_p50_ms: (!stages.is_empty()).then(|| stages.value_at_quantile(0.5) as f64 / 1000.0),
+        stages_p99_ms: (!stages.is_empty()).then(|| stages.value_at_quantile(0.99) as f64 / 1000.0),
         cpu_ms_per_frame: 1000.0 * cpu / frames.max(1) as f64,
         tail,
         verdict: verdict.into(),
@@ -522,6 +533,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let refine_p50 = all.iter().map(|r| r.pose_refine_p50_ms).collect::<Option<Vec<f64>>>().map(median);
     let refine_p99 =
         all.iter().map(|r| r.pose_refine_p99_ms).collect::<Option<Vec<f64>>>().map(|v| worst(v.into_iter()));
+    let stages_p50 = all.iter().map(|r| r.stages_p50_ms).collect::<Option<Vec<f64>>>().map(median);
+    let stages_p99 = all.iter().map(|r| r.stages_p99_ms).collect::<Option<Vec<f64>>>().map(|v| worst(v.into_iter()));
     let report = Report {
         api: args.api,
         pace: args.pace,
@@ -541,6 +554,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         graphs_p99_ms: graphs_p99,
         pose_refine_p50_ms: refine_p50,
         pose_refine_p99_ms: refine_p99,
+        stages_p50_ms: stages_p50,
+        stages_p99_ms: stages_p99,
         p999_ms: worst(all.iter().map(|r| r.p999_ms)),
         max_ms: worst(all.iter().map(|r| r.max_ms)),
         mean_ms: med(|r| r.mean_ms),
@@ -561,7 +576,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     println!("  CPU {:.2} ms/frame, peak RSS {:.1} MiB", report.cpu_ms_per_frame, report.peak_rss_mib);
     if let (Some(p50), Some(p99)) = (report.pose_refine_p50_ms, report.pose_refine_p99_ms) {
-        println!("  of which pose refinement (direct alignment): p50 {p50:.2} ms, p99 {p99:.2} ms (worst run)");
+        println!(
+            "  of which pose refinement (direct alignment, beside the depth graph): p50 {p50:.2} ms, p99 {p99:.2} ms (worst run)"
+        );
+    }
+    if let (Some(p50), Some(p99)) = (report.stages_p50_ms, report.stages_p99_ms) {
+        println!("  of which our own stages (pre- and postprocessing): p50 {p50:.2} ms, p99 {p99:.2} ms (worst run)");
     }
     if report.fixed_memory_reserved_bytes > 0 {
         println!(
