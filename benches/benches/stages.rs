@@ -6,7 +6,7 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dfinenet_runtime::preprocess::{resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
+use dfinenet_runtime::preprocess::{halve_chw, resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource};
 use dfinenet_test_support::SyntheticFrame;
 
@@ -32,6 +32,9 @@ fn preprocessing(c: &mut Criterion) {
     g.bench_function("rgb 640x480 -> 160x120 (pose input)", |b| {
         b.iter(|| rgb_to_normalised_chw(black_box(&f.rgb), 160, 120, &mut pose_rgb))
     });
+    g.bench_function("depth input 320x240 -> 160x120 (pose input, as the engine takes it)", |b| {
+        b.iter(|| halve_chw(black_box(&rgb), 320, 240, 3, &mut pose_rgb))
+    });
     g.bench_function("rgb 640x480 -> 300x225 (non-integer ratio)", |b| {
         let mut out = vec![0.0f32; 3 * 300 * 225];
         b.iter(|| rgb_to_normalised_chw(black_box(&f.rgb), 300, 225, &mut out))
@@ -47,7 +50,7 @@ fn preprocessing(c: &mut Criterion) {
     c.bench_function("our stages/one 640x480 frame: depth + pose inputs, sparse reduction, sensor-res output", |b| {
         b.iter(|| {
             rgb_to_normalised_chw(black_box(&f.rgb), 320, 240, &mut rgb);
-            rgb_to_normalised_chw(black_box(&f.rgb), 160, 120, &mut pose_rgb);
+            halve_chw(&rgb, 320, 240, 3, &mut pose_rgb);
             sparse_depth_to_input(black_box(&f.depth), 320, 240, 1.0 / 15.0, &mut sparse);
             resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480)
         })

@@ -101,7 +101,8 @@ impl FrameFlags {
 /// Wall time of each stage of one frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct StageTimings {
-    /// Checks, resampling and normalisation of both graphs' inputs (calling thread).
+    /// Checks, resampling and normalisation of both graphs' inputs (calling thread; the
+    /// depth worker's start included, the pose worker's not: see `Engine::process`).
     pub preprocess: Duration,
     /// Depth graph run (depth worker).
     pub depth_graph: Duration,
@@ -164,6 +165,16 @@ struct Started {
     depth: Result<(), EngineError>,
     pose: Option<Result<(), EngineError>>,
     model_valid_depth_px: u32,
+    /// When both graphs' inputs were ready (the end of preprocessing).
+    inputs_ready: Instant,
+}
+
+/// Copies as much of `src` as fits into the start of `dst`.
+fn copy_prefix(dst: &mut [f32], src: &[f32]) {
+    let n = dst.len().min(src.len());
+    if let (Some(d), Some(s)) = (dst.get_mut(..n), src.get(..n)) {
+        d.copy_from_slice(s);
+    }
 }
 
 /// What the pose worker gave back.
@@ -426,7 +437,7 @@ impl Engine {
         let overflows_before = memory::overflow_count();
         let mut admission = self.admit(frame, out)?;
         let started = self.prepare_and_start(frame, &admission);
-        let preprocessed = Instant::now();
+        let preprocessed = started.inputs_ready;
         let model_valid_depth_px = started.model_valid_depth_px;
         // The pose graph is joined first: the refinement needs its answer and the previous
         // frame's depth, not this frame's, so it runs on the caller's core while the depth
@@ -508,13 +519,24 @@ impl Engine {
 
     /// Phase 2: the depth graph's inputs, then the depth worker started; the pose inputs are
     /// prepared while it runs, then the pose worker started (when there is a previous frame).
+    /// The pose image is the 2×2 mean of the depth graph's RGB when that is exactly twice its
+    /// size (`preprocess::pose_input_from_depth_input`), else resampled from the frame.
     /// Failures are kept, not returned: whatever started must be joined first.
     fn prepare_and_start(&mut self, frame: &Frame<'_>, admission: &Admission) -> Started {
         let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
         let input_scale = self.metadata.input_scale;
         let mut model_valid_depth_px = 0;
+        let (pw, ph) = (self.metadata.pose_size.0 as usize, self.metadata.pose_size.1 as usize);
+        let (sw, sh) = (frame.rgb.width as usize, frame.rgb.height as usize);
+        let pose_from_depth = preprocess::pose_input_from_depth_input(sw, sh, dw, dh, pw, ph);
+        let pose_current = &mut self.pose_current;
         let depth = self.depth.job_mut().and_then(|job| {
-            job.0.with_input_mut(0, |rgb| preprocess::rgb_to_normalised_chw(&frame.rgb, dw, dh, rgb))?;
+            job.0.with_input_mut(0, |rgb| {
+                preprocess::rgb_to_normalised_chw(&frame.rgb, dw, dh, rgb);
+                if pose_from_depth {
+                    preprocess::halve_chw(rgb, dw, dh, 3, pose_current);
+                }
+            })?;
             model_valid_depth_px = job.0.with_input_mut(1, |sparse| {
                 preprocess::sparse_depth_to_input(&frame.depth, dw, dh, input_scale, sparse)
             })?;
@@ -522,24 +544,28 @@ impl Engine {
         });
         let depth = depth.and_then(|()| self.depth.start());
 
-        let (pw, ph) = (self.metadata.pose_size.0 as usize, self.metadata.pose_size.1 as usize);
-        preprocess::rgb_to_normalised_chw(&frame.rgb, pw, ph, &mut self.pose_current);
+        if !pose_from_depth {
+            preprocess::rgb_to_normalised_chw(&frame.rgb, pw, ph, &mut self.pose_current);
+        }
         if let Some(aligner) = self.aligner.as_mut() {
             aligner.set_current_image(&self.pose_current);
         }
-        let pose = admission.use_previous.then(|| {
-            let (current, previous) = (&self.pose_current, &self.pose_previous);
-            let filled = self.pose.job_mut().and_then(|job| {
+        let (current, previous) = (&self.pose_current, &self.pose_previous);
+        let filled = admission.use_previous.then(|| {
+            self.pose.job_mut().and_then(|job| {
                 job.0.with_input_mut(0, |frames| {
                     // channels 0–2: current (target) image, 3–5: previous (source) image
-                    for (dst, src) in frames.iter_mut().zip(current.iter().chain(previous.iter())) {
-                        *dst = *src;
-                    }
+                    let (cur, prev) = frames.split_at_mut(current.len().min(frames.len()));
+                    copy_prefix(cur, current);
+                    copy_prefix(prev, previous);
                 })
-            });
-            filled.and_then(|()| self.pose.start())
+            })
         });
-        Started { depth, pose, model_valid_depth_px }
+        // Our stages end here: starting the pose worker can hand this core to it before this
+        // thread runs again, which is waiting, not preprocessing.
+        let inputs_ready = Instant::now();
+        let pose = filled.map(|filled| filled.and_then(|()| self.pose.start()));
+        Started { depth, pose, model_valid_depth_px, inputs_ready }
     }
 
     /// Phase 3: joins the pose worker, if it was started, and reads the pose vector. A failure

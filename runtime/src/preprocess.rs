@@ -109,17 +109,35 @@ const BLOCK: usize = 128;
 /// f32 rounding), and a tight loop the compiler vectorises (a const `K` for the usual 2 and 4).
 fn rgb_box_to_normalised_chw(src: &RgbImage<'_>, k: usize, dst_w: usize, dst_h: usize, out: &mut [f32]) {
     match k {
-        2 => rgb_box::<2>(src, dst_w, dst_h, out),
-        4 => rgb_box::<4>(src, dst_w, dst_h, out),
+        2 => rgb_box::<2>(src, dst_w, dst_h, &BOX2_NORMALISED, out),
+        4 => rgb_box::<4>(src, dst_w, dst_h, &BOX4_NORMALISED, out),
         _ => rgb_box_any(src, k, dst_w, dst_h, out),
     }
 }
 
-fn rgb_box<const K: usize>(src: &RgbImage<'_>, dst_w: usize, dst_h: usize, out: &mut [f32]) {
+/// `normalise(s / area)` for every sum `s` of a box of `area` bytes, in the order of
+/// operations the general path uses, so a table entry is that value bit for bit.
+#[allow(clippy::indexing_slicing)] // s < N, checked at compile time anyway
+const fn box_normalised<const N: usize>(area: f32) -> [f32; N] {
+    let mut table = [0.0f32; N];
+    let mut s = 0;
+    while s < N {
+        table[s] = ((s as f32 / area) / 255.0 - 0.5) / 0.5;
+        s += 1;
+    }
+    table
+}
+
+/// [`box_normalised`] for 2×2 and 4×4 boxes (sums up to 4·255 and 16·255): built at compile
+/// time, so a frame's normalisation is a table look-up instead of two divisions per value.
+static BOX2_NORMALISED: [f32; 4 * 255 + 1] = box_normalised(4.0);
+static BOX4_NORMALISED: [f32; 16 * 255 + 1] = box_normalised(16.0);
+
+fn rgb_box<const K: usize>(src: &RgbImage<'_>, dst_w: usize, dst_h: usize, normalised: &[f32], out: &mut [f32]) {
     let plane = dst_w * dst_h;
     let (r_plane, rest) = out.split_at_mut(plane.min(out.len()));
     let (g_plane, b_plane) = rest.split_at_mut(plane.min(rest.len()));
-    let area = (K * K) as f32;
+    let look_up = |sum: u16| normalised.get(usize::from(sum)).copied().unwrap_or(0.0);
     for y in 0..dst_h {
         for x0 in (0..dst_w).step_by(BLOCK) {
             let n = BLOCK.min(dst_w - x0);
@@ -139,11 +157,10 @@ fn rgb_box<const K: usize>(src: &RgbImage<'_>, dst_w: usize, dst_h: usize, out: 
             let r = r_plane.get_mut(i..i + n).unwrap_or(&mut []);
             let g = g_plane.get_mut(i..i + n).unwrap_or(&mut []);
             let b = b_plane.get_mut(i..i + n).unwrap_or(&mut []);
-            for (((dr, dg), db), [sr, sg, sb]) in r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()).zip(&acc) {
-                // sum/k² is exact in f32 (sum < 2²⁴), so k = 1 gives exactly normalise(pixel)
-                *dr = normalise(f32::from(*sr) / area);
-                *dg = normalise(f32::from(*sg) / area);
-                *db = normalise(f32::from(*sb) / area);
+            for (((dr, dg), db), &[sr, sg, sb]) in r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()).zip(&acc) {
+                *dr = look_up(sr);
+                *dg = look_up(sg);
+                *db = look_up(sb);
             }
         }
     }
@@ -178,6 +195,44 @@ fn rgb_box_any(src: &RgbImage<'_>, k: usize, dst_w: usize, dst_h: usize, out: &m
     }
 }
 
+/// The 2×2 mean of each of `channels` planes of `src` (`src_w`×`src_h`, CHW) into `dst`
+/// (`src_w/2`×`src_h/2`). On the engine's normalised depth-resolution RGB this is the pose
+/// input without a second pass over the sensor image: the mean of four normalised k×k box
+/// means is the normalised 2k×2k box mean (normalisation is affine), up to f32 rounding.
+pub fn halve_chw(src: &[f32], src_w: usize, src_h: usize, channels: usize, dst: &mut [f32]) {
+    let (dst_w, dst_h) = (src_w / 2, src_h / 2);
+    if dst_w == 0 || dst_h == 0 {
+        return;
+    }
+    let src_planes = src.chunks_exact(src_w * src_h).take(channels);
+    for (plane, out) in src_planes.zip(dst.chunks_exact_mut(dst_w * dst_h)) {
+        for (y, cells) in out.chunks_exact_mut(dst_w).enumerate() {
+            let top = plane.get(2 * y * src_w..(2 * y + 1) * src_w).unwrap_or(&[]);
+            let bottom = plane.get((2 * y + 1) * src_w..(2 * y + 2) * src_w).unwrap_or(&[]);
+            for ((cell, t), b) in cells.iter_mut().zip(top.chunks_exact(2)).zip(bottom.chunks_exact(2)) {
+                let (Some(&a0), Some(&a1), Some(&b0), Some(&b1)) = (t.first(), t.get(1), b.first(), b.get(1)) else {
+                    continue;
+                };
+                *cell = (a0 + a1 + b0 + b1) * 0.25;
+            }
+        }
+    }
+}
+
+/// Whether the pose input (`pose_w`×`pose_h`) can be taken from the depth input
+/// (`depth_w`×`depth_h`) by [`halve_chw`] instead of from the sensor image: the depth input is
+/// exactly twice the pose input and an exact box reduction of the sensor image.
+pub fn pose_input_from_depth_input(
+    src_w: usize,
+    src_h: usize,
+    depth_w: usize,
+    depth_h: usize,
+    pose_w: usize,
+    pose_h: usize,
+) -> bool {
+    depth_w == 2 * pose_w && depth_h == 2 * pose_h && integer_ratio(src_w, src_h, depth_w, depth_h).is_some()
+}
+
 /// Downsamples sparse depth to `dst_w`×`dst_h`: each output pixel takes the mean of the
 /// valid samples under it (contract version 2, `dfinenet.sparse_reduction = block-mean`,
 /// docs/design.md §4), or 0 when none is valid. Writes `depth_m × input_scale`.
@@ -203,14 +258,21 @@ pub fn sparse_depth_to_input(
 }
 
 /// A block's mean from its sum and count, both paths' one formula: the sum is of raw u16
-/// values (exact in f64) or of metres, in source row-major order.
+/// values (exact in f64) or of metres, in source row-major order; `factor` is the input
+/// scale over the units per metre ([`mean_factor`]), so one division per block.
 #[inline]
-fn block_mean(total: f64, count: u32, per_metre: f64, input_scale: f32) -> f32 {
+fn block_mean(total: f64, count: u32, factor: f64) -> f32 {
     if count == 0 {
         0.0
     } else {
-        (total / f64::from(count) / per_metre * f64::from(input_scale)) as f32
+        (total * factor / f64::from(count)) as f32
     }
+}
+
+/// `input_scale / per_metre`, for [`block_mean`].
+#[inline]
+fn mean_factor(per_metre: f64, input_scale: f32) -> f64 {
+    f64::from(input_scale) / per_metre
 }
 
 /// A valid f32 sample in metres, or `None` (NaN, ±inf, 0 and negative are missing).
@@ -251,7 +313,7 @@ fn sparse_footprint_mean(src: &SparseDepth<'_>, dst_w: usize, dst_h: usize, inpu
             }
             valid += u32::from(count > 0);
             if let Some(cell) = cells.next() {
-                *cell = block_mean(total, count, per_metre, input_scale);
+                *cell = block_mean(total, count, mean_factor(per_metre, input_scale));
             }
         }
     }
@@ -278,14 +340,20 @@ fn sparse_box_mean<const K: usize>(
             let mut count = [0u32; BLOCK];
             let per_metre = match src.pixels {
                 DepthPixels::U16 { data, scale } => {
+                    // integer sums (K² · 65535 fits u32): exact, as the f64 sums of the
+                    // general path are, and a loop the compiler vectorises
+                    let mut sums = [0u32; BLOCK];
                     for sy in source_rows {
                         let row = data.get(sy * src.stride_px..).and_then(|r| r.get(columns.clone())).unwrap_or(&[]);
-                        for ((t, c), block) in total.iter_mut().zip(count.iter_mut()).zip(row.chunks_exact(K)) {
+                        for ((t, c), block) in sums.iter_mut().zip(count.iter_mut()).zip(row.chunks_exact(K)) {
                             for &raw in block {
-                                *t += f64::from(raw); // a missing sample adds 0
+                                *t += u32::from(raw); // a missing sample adds 0
                                 *c += u32::from(raw > 0);
                             }
                         }
+                    }
+                    for (t, &sum) in total.iter_mut().zip(&sums) {
+                        *t = f64::from(sum);
                     }
                     f64::from(scale)
                 }
@@ -304,8 +372,9 @@ fn sparse_box_mean<const K: usize>(
                     1.0
                 }
             };
+            let factor = mean_factor(per_metre, input_scale);
             for ((cell, &t), &c) in cells.iter_mut().zip(&total).zip(&count) {
-                *cell = block_mean(t, c, per_metre, input_scale);
+                *cell = block_mean(t, c, factor);
                 valid += u32::from(c > 0);
             }
         }
@@ -318,8 +387,32 @@ fn sparse_box_mean<const K: usize>(
 pub fn resample_plane(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
     if dst_w >= src_w && dst_h >= src_h {
         enlarge_plane(src, src_w, src_h, dst, dst_w, dst_h)
+    } else if let Some(k) = integer_ratio(src_w, src_h, dst_w, dst_h) {
+        shrink_plane_box(src, src_w, k, dst, dst_w, dst_h)
     } else {
         resample_per_pixel(src, src_w, src_h, dst, dst_w, dst_h)
+    }
+}
+
+/// [`resample_plane`] for an exact `k`× reduction (model depth → the pose pyramid): the k×k
+/// box mean, whole source rows at a time. The general path's value up to f32 rounding (it
+/// weights each tap by 1/k² instead of dividing the sum).
+fn shrink_plane_box(src: &[f32], src_w: usize, k: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
+    let area = (k * k) as f32;
+    for (y, cells) in dst.chunks_exact_mut(dst_w).take(dst_h).enumerate() {
+        for x0 in (0..dst_w).step_by(BLOCK) {
+            let n = BLOCK.min(dst_w - x0);
+            let mut acc = [0.0f32; BLOCK];
+            for sy in y * k..y * k + k {
+                let row = src.get(sy * src_w + k * x0..sy * src_w + k * (x0 + n)).unwrap_or(&[]);
+                for (a, block) in acc.iter_mut().zip(row.chunks_exact(k)) {
+                    *a += block.iter().sum::<f32>();
+                }
+            }
+            for (cell, a) in cells.iter_mut().skip(x0).zip(&acc).take(n) {
+                *cell = a / area;
+            }
+        }
     }
 }
 
@@ -506,6 +599,38 @@ mod tests {
                     general.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
                     "k={k}"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn pose_input_from_the_depth_input_equals_the_direct_resampling() {
+        let (w, h) = (640usize, 480usize);
+        let bytes: Vec<u8> = (0..w * h * 3).map(|i| ((i * 2654435761) >> 7) as u8).collect();
+        let img = RgbImage::packed(&bytes, w as u32, h as u32);
+        assert!(pose_input_from_depth_input(w, h, 320, 240, 160, 120));
+        assert!(!pose_input_from_depth_input(w, h, 320, 240, 150, 120), "not exactly half");
+        assert!(!pose_input_from_depth_input(600, 450, 320, 240, 160, 120), "depth not a box reduction");
+        let mut depth_rgb = vec![0.0f32; 3 * 320 * 240];
+        rgb_to_normalised_chw(&img, 320, 240, &mut depth_rgb);
+        let (mut halved, mut direct) = (vec![9.0f32; 3 * 160 * 120], vec![0.0f32; 3 * 160 * 120]);
+        halve_chw(&depth_rgb, 320, 240, 3, &mut halved);
+        rgb_to_normalised_chw(&img, 160, 120, &mut direct);
+        let worst = halved.iter().zip(&direct).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-6, "largest difference {worst}");
+    }
+
+    #[test]
+    fn shrinking_box_path_equals_the_per_pixel_path() {
+        for (sw, sh, k) in [(320, 240, 2), (320, 240, 4), (300, 130, 10), (6, 4, 2)] {
+            let src: Vec<f32> = (0..sw * sh).map(|i| ((i * 7919) % 1000) as f32 * 0.01 + 0.05).collect();
+            let (dw, dh) = (sw / k, sh / k);
+            let mut fast = vec![0.0f32; dw * dh];
+            let mut slow = vec![0.0f32; dw * dh];
+            resample_plane(&src, sw, sh, &mut fast, dw, dh);
+            resample_per_pixel(&src, sw, sh, &mut slow, dw, dh);
+            for (a, b) in fast.iter().zip(&slow) {
+                assert!((a - b).abs() <= 1e-5 * b.abs().max(1.0), "{sw}x{sh}/{k}: {a} vs {b}");
             }
         }
     }

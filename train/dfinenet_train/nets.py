@@ -19,6 +19,10 @@ samples, noisy samples to distrust).
   the prediction at 1/2 resolution as 2×2 sub-pixels, DepthToSpace to full resolution (no
   high-resolution thin convolution); pose: six stride-2 3×3 convs at half the depth resolution.
   BatchNorm follows every conv and is folded into it at export.
+- ``realtime-lean``: ``realtime`` without its one 3×3 convolution at 1/2 resolution (``ref0``:
+  a third of the depth graph's time in tract, graph-shape rule 3 of the model card); the
+  prediction reads the 1/4 decoder's features, upsampled and added to the stems'. Its other
+  layers have ``realtime``'s names and shapes, so it fine-tunes from a ``realtime`` export.
 - ``paper``: Ma et al.'s depth completion net (separate RGB and sparse first convolutions,
   ResNet-34 encoder without stem downsampling, transposed-convolution decoder with skips)
   ending in the same pass-through prediction, and SfMLearner's PoseExpNet. No pretrained
@@ -107,7 +111,7 @@ def up_to(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
 
 
 class RealtimeDepthNet(nn.Module):
-    def __init__(self, input_scale: float, width: float = 1.0):
+    def __init__(self, input_scale: float, width: float = 1.0, half_res_refine: bool = True):
         super().__init__()
         self.sparse_input = SparseInput(input_scale)
         c = [max(8, int(round(v * width))) for v in (16, 24, 32, 48, 64)]
@@ -122,7 +126,7 @@ class RealtimeDepthNet(nn.Module):
         self.lat2 = nn.Conv2d(c[2], c[1], 1)
         self.ref1 = conv_bn_relu(c[1], c[1])
         self.lat1 = nn.Conv2d(c[1], c0, 1)
-        self.ref0 = conv_bn_relu(c0, c0)
+        self.ref0 = conv_bn_relu(c0, c0) if half_res_refine else nn.Identity()
         self.head = PassThrough(c0, up=2)
 
     def forward(self, rgb: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
@@ -293,10 +297,16 @@ def build(config: str, input_scale: float, with_mask: bool = True) -> tuple[nn.M
     """(depth net, pose net) of a named configuration."""
     if config == "realtime":
         return RealtimeDepthNet(input_scale), RealtimePoseNet(with_mask=with_mask)
+    if config == "realtime-lean":
+        return RealtimeDepthNet(input_scale, half_res_refine=False), RealtimePoseNet(with_mask=with_mask)
     if config == "paper":
         return PaperDepthNet(input_scale), PoseExpNet(with_mask=with_mask)
-    raise ValueError(f"unknown config '{config}' (expected 'realtime' or 'paper')")
+    raise ValueError(f"unknown config '{config}' (expected one of {', '.join(RESOLUTIONS)})")
 
 
 # Resolution of each configuration: (depth H, W), (pose h, w).
-RESOLUTIONS = {"realtime": ((240, 320), (120, 160)), "paper": ((480, 640), (240, 320))}
+RESOLUTIONS = {
+    "realtime": ((240, 320), (120, 160)),
+    "realtime-lean": ((240, 320), (120, 160)),
+    "paper": ((480, 640), (240, 320)),
+}

@@ -15,6 +15,12 @@ started this way trains with frozen BatchNorm statistics (``DFineNet.freeze_batc
 its scale and shift still learn.
 
 What export drops cannot come back: the pose net's explainability-mask decoder starts afresh.
+
+A graph of a configuration the model's is made to fine-tune from (``FINE_TUNES_FROM``, by
+the graph's ``dfinenet.config`` metadata) may initialise it too: then the convolutions both
+have, same name and shape, are copied, the graph's others are left out, and the model's own
+others keep their fresh initialisation — all named in the summary. Otherwise every
+convolution of the graph must match one of the model's.
 """
 
 from __future__ import annotations
@@ -27,6 +33,9 @@ import torch.nn as nn
 from onnx import numpy_helper
 
 from .model import DFineNet
+
+# configuration → the configurations whose exported graphs it may start from (nets.py)
+FINE_TUNES_FROM = {"realtime-lean": {"realtime"}}
 
 # graph → the submodule of DFineNet its node names are relative to, and their prefix
 GRAPHS = (("depth.onnx", "depth_net", "/net/"), ("pose.onnx", "pose_net", "/"))
@@ -66,21 +75,42 @@ def _following_batchnorm(root: nn.Module, path: str) -> nn.BatchNorm2d | None:
     return None
 
 
+def _graph_config(proto: onnx.ModelProto) -> str | None:
+    return next((p.value for p in proto.metadata_props if p.key == "dfinenet.config"), None)
+
+
+def _conv_of(root: nn.Module, path: str) -> nn.Conv2d | None:
+    try:
+        module = root.get_submodule(path)
+    except AttributeError:
+        return None
+    return module if isinstance(module, nn.Conv2d) else None
+
+
 def load_onnx_weights(model: DFineNet, folder: str | Path) -> str:
-    """Copies every convolution of `folder`'s graphs into `model`; returns a summary."""
+    """Copies every convolution of `folder`'s graphs into `model` (those both have, when
+    the graphs are of another configuration); returns a summary."""
     folder = Path(folder)
     done = []
     for file, attr, prefix in GRAPHS:
-        graph = onnx.load(str(folder / file)).graph
+        proto = onnx.load(str(folder / file))
+        graph = proto.graph
+        theirs = _graph_config(proto)
+        partial = theirs is not None and theirs in FINE_TUNES_FROM.get(model.config, set())
         init = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in graph.initializer}
         root = getattr(model, attr)
-        convs = _conv_modules(graph, prefix)
-        for path, names in convs:
-            conv = root.get_submodule(path)
+        convs, left_out = [], []
+        for path, names in _conv_modules(graph, prefix):
+            conv = _conv_of(root, path)
             weight = init[names[0]]
+            if conv is None or conv.weight.shape != weight.shape:
+                if not partial:
+                    mine = "no such convolution" if conv is None else f"shape {tuple(conv.weight.shape)}"
+                    raise ValueError(f"{file}: {path} has shape {tuple(weight.shape)}, the model {mine}")
+                left_out.append(path)
+                continue
+            convs.append(path)
             bias = init[names[1]] if len(names) > 1 else torch.zeros(weight.shape[0])
-            if conv.weight.shape != weight.shape:
-                raise ValueError(f"{file}: {path} has shape {tuple(weight.shape)}, the model {tuple(conv.weight.shape)}")
             bn = _following_batchnorm(root, path)
             with torch.no_grad():
                 conv.weight.copy_(weight)
@@ -96,5 +126,9 @@ def load_onnx_weights(model: DFineNet, folder: str | Path) -> str:
                     bn.running_var.fill_(1.0 - bn.eps)
                 elif conv.bias is None:
                     raise ValueError(f"{file}: {path} has a folded bias but neither a bias nor a BatchNorm")
-        done.append(f"{file}: {len(convs)} convolutions")
+        summary = f"{file}: {len(convs)} convolutions"
+        if partial:
+            fresh = [n for n, m in root.named_modules() if isinstance(m, nn.Conv2d) and n not in convs]
+            summary += f" (graph of config '{theirs}'; left out: {', '.join(left_out) or 'none'}; fresh: {', '.join(fresh) or 'none'})"
+        done.append(summary)
     return "; ".join(done)

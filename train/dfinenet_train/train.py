@@ -24,6 +24,7 @@ from tqdm import tqdm
 from .data import PairSampler, TumSequence, load_sequence
 from .losses import TERMS
 from .model import DFineNet
+from .nets import RESOLUTIONS
 from .onnx_init import load_onnx_weights
 
 log = logging.getLogger("dfinenet_train")
@@ -164,7 +165,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--real", nargs="*", default=[], help="real TUM-layout sequences (sampled apart, see --real-share)")
     ap.add_argument("--real-share", type=float, default=0.4, help="fraction of training pairs drawn from --real")
     ap.add_argument("--out", required=True, help="run folder (checkpoints, losses.csv)")
-    ap.add_argument("--config", default="realtime", choices=["realtime", "paper"])
+    ap.add_argument("--config", default="realtime", choices=list(RESOLUTIONS))
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--lr", type=float, default=1e-4)

@@ -54,3 +54,15 @@ def test_a_graph_of_another_shape_is_refused(tmp_path):
     model = DFineNet("paper")
     with pytest.raises((ValueError, AttributeError)):
         load_onnx_weights(model, SHIPPED)
+
+
+def test_the_lean_configuration_starts_from_the_shipped_graphs_without_ref0():
+    model = DFineNet("realtime-lean")
+    summary = load_onnx_weights(model, SHIPPED)
+    # the depth graph's ref0 is left out and every convolution of the lean depth net came
+    # from the graph: nothing of it is fresh
+    assert "depth.onnx: 13 convolutions (graph of config 'realtime'; left out: ref0.0; fresh: none)" in summary, summary
+    shipped = DFineNet("realtime")
+    load_onnx_weights(shipped, SHIPPED)
+    assert torch.equal(model.depth_net.enc1[0].weight, shipped.depth_net.enc1[0].weight)
+    assert isinstance(model.depth_net.ref0, torch.nn.Identity)

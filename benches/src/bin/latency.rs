@@ -95,6 +95,16 @@ struct Args {
     json: Option<PathBuf>,
 }
 
+/// Where one frame's time went, from the stage timings the Rust API reports.
+struct Inside {
+    /// The whole call minus our pre- and postprocessing.
+    graphs: Duration,
+    refine: Duration,
+    preprocess: Duration,
+    postprocess: Duration,
+    threads: FrameThreads,
+}
+
 #[derive(Deserialize)]
 struct Budget {
     budget_p99_ms: f64,
@@ -176,14 +186,7 @@ impl Driver {
     /// Runs one frame; returns the time inside the graphs (the whole call minus our pre- and
     /// postprocessing), the pose refinement's time and our own stages' (pre- plus
     /// postprocessing), when the API reports stage timings (the Rust API).
-    fn process(
-        &mut self,
-        f: &Recorded,
-        w: u32,
-        h: u32,
-        ts: u64,
-        out: &mut [f32],
-    ) -> Result<Option<(Duration, Duration, Duration, FrameThreads)>, String> {
+    fn process(&mut self, f: &Recorded, w: u32, h: u32, ts: u64, out: &mut [f32]) -> Result<Option<Inside>, String> {
         let intrinsics = Intrinsics {
             fx_px: 517.3 * f64::from(w) / 640.0,
             fy_px: 516.5 * f64::from(h) / 480.0,
@@ -201,8 +204,13 @@ impl Driver {
                 e.process(&frame, &mut DepthOut { model_res: out, sensor_res: None })
                     .map(|r| {
                         let t = r.timings;
-                        let ours = t.preprocess + t.postprocess;
-                        Some((t.total.saturating_sub(ours), t.pose_refine, ours, r.threads))
+                        Some(Inside {
+                            graphs: t.total.saturating_sub(t.preprocess + t.postprocess),
+                            refine: t.pose_refine,
+                            preprocess: t.preprocess,
+                            postprocess: t.postprocess,
+                            threads: r.threads,
+                        })
                     })
                     .map_err(|e| e.to_string())
             }
@@ -271,9 +279,11 @@ struct RunStats {
     /// The pose refinement (direct alignment, on the calling thread), Rust API only.
     pose_refine_p50_ms: Option<f64>,
     pose_refine_p99_ms: Option<f64>,
-    /// Our own stages: checks, resampling, normalisation, depth copy out, pose chaining.
+    /// Our own stages: checks, resampling, normalisation, depth copy out, pose chaining; and
+    /// the part of them before the graphs start.
     stages_p50_ms: Option<f64>,
     stages_p99_ms: Option<f64>,
+    preprocess_p50_ms: Option<f64>,
     cpu_ms_per_frame: f64,
     /// Where the slow frames' time went (Rust API only).
     tail: Option<TailCauses>,
@@ -407,6 +417,7 @@ fn measure(
     let mut graphs = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
     let mut refine = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
     let mut stages = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
+    let mut pre = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
     let mut per_frame: Vec<(u64, FrameThreads)> = Vec::with_capacity(frames as usize);
     let cpu0 = process_cpu_seconds();
     let start = Instant::now();
@@ -422,10 +433,11 @@ fn measure(
         let inside = driver.process(&recorded[k as usize % recorded.len()], w, h, *ts, out)?;
         let us = t0.elapsed().as_micros().max(1) as u64;
         hist.record(us)?;
-        if let Some((g, r, ours, threads)) = inside {
+        if let Some(Inside { graphs: g, refine: r, preprocess, postprocess, threads }) = inside {
             graphs.record(g.as_micros().max(1) as u64)?;
             refine.record(r.as_micros().max(1) as u64)?;
-            stages.record(ours.as_micros().max(1) as u64)?;
+            stages.record((preprocess + postprocess).as_micros().max(1) as u64)?;
+            pre.record(preprocess.as_micros().max(1) as u64)?;
             per_frame.push((us, threads));
         }
     }
@@ -462,6 +474,7 @@ fn measure(
         pose_refine_p99_ms: (!refine.is_empty()).then(|| refine.value_at_quantile(0.99) as f64 / 1000.0),
         stages_p50_ms: (!stages.is_empty()).then(|| stages.value_at_quantile(0.5) as f64 / 1000.0),
         stages_p99_ms: (!stages.is_empty()).then(|| stages.value_at_quantile(0.99) as f64 / 1000.0),
+        preprocess_p50_ms: (!pre.is_empty()).then(|| pre.value_at_quantile(0.5) as f64 / 1000.0),
         cpu_ms_per_frame: 1000.0 * cpu / frames.max(1) as f64,
         tail,
         verdict: verdict.into(),
@@ -533,6 +546,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let refine_p50 = all.iter().map(|r| r.pose_refine_p50_ms).collect::<Option<Vec<f64>>>().map(median);
     let refine_p99 =
         all.iter().map(|r| r.pose_refine_p99_ms).collect::<Option<Vec<f64>>>().map(|v| worst(v.into_iter()));
+    let preprocess_p50 = all.iter().map(|r| r.preprocess_p50_ms).collect::<Option<Vec<f64>>>().map(median);
     let stages_p50 = all.iter().map(|r| r.stages_p50_ms).collect::<Option<Vec<f64>>>().map(median);
     let stages_p99 = all.iter().map(|r| r.stages_p99_ms).collect::<Option<Vec<f64>>>().map(|v| worst(v.into_iter()));
     let report = Report {
@@ -581,7 +595,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     if let (Some(p50), Some(p99)) = (report.stages_p50_ms, report.stages_p99_ms) {
-        println!("  of which our own stages (pre- and postprocessing): p50 {p50:.2} ms, p99 {p99:.2} ms (worst run)");
+        let pre = preprocess_p50.unwrap_or(0.0);
+        println!(
+            "  of which our own stages (pre- and postprocessing): p50 {p50:.2} ms (preprocessing {pre:.2}), p99 {p99:.2} ms (worst run)"
+        );
     }
     if report.fixed_memory_reserved_bytes > 0 {
         println!(
