@@ -23,6 +23,8 @@ samples, noisy samples to distrust).
   a third of the depth graph's time in tract, graph-shape rule 3 of the model card); the
   prediction reads the 1/4 decoder's features, upsampled and added to the stems'. Its other
   layers have ``realtime``'s names and shapes, so it fine-tunes from a ``realtime`` export.
+  Measured worse than ``realtime`` after such a fine-tune (model card, graph-shape rules), so
+  not shipped.
 - ``paper``: Ma et al.'s depth completion net (separate RGB and sparse first convolutions,
   ResNet-34 encoder without stem downsampling, transposed-convolution decoder with skips)
   ending in the same pass-through prediction, and SfMLearner's PoseExpNet. No pretrained
