@@ -441,7 +441,7 @@ impl Engine {
         let model_valid_depth_px = started.model_valid_depth_px;
         // The pose graph is joined first: the refinement needs its answer and the previous
         // frame's depth, not this frame's, so it runs on the caller's core while the depth
-        // graph is still running on its own (docs/design.md §3, "Threads").
+        // graph is still running on its own (docs/design.md §3, "In process").
         let pose = self.collect_pose(started.pose);
         let refine_started = Instant::now();
         let (prev_from_current, pose_refine) =
