@@ -206,16 +206,7 @@ pub fn halve_chw(src: &[f32], src_w: usize, src_h: usize, channels: usize, dst: 
     }
     let src_planes = src.chunks_exact(src_w * src_h).take(channels);
     for (plane, out) in src_planes.zip(dst.chunks_exact_mut(dst_w * dst_h)) {
-        for (y, cells) in out.chunks_exact_mut(dst_w).enumerate() {
-            let top = plane.get(2 * y * src_w..(2 * y + 1) * src_w).unwrap_or(&[]);
-            let bottom = plane.get((2 * y + 1) * src_w..(2 * y + 2) * src_w).unwrap_or(&[]);
-            for ((cell, t), b) in cells.iter_mut().zip(top.chunks_exact(2)).zip(bottom.chunks_exact(2)) {
-                let (Some(&a0), Some(&a1), Some(&b0), Some(&b1)) = (t.first(), t.get(1), b.first(), b.get(1)) else {
-                    continue;
-                };
-                *cell = (a0 + a1 + b0 + b1) * 0.25;
-            }
-        }
+        shrink_plane_box(plane, src_w, 2, out, dst_w, dst_h);
     }
 }
 

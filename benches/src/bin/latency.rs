@@ -400,6 +400,10 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn worst(v: impl Iterator<Item = f64>) -> f64 {
     v.fold(0.0, f64::max)
 }
+/// A quantile of a stage histogram in ms; `None` when the API reported no stage timings.
+fn quantile_ms(h: &Histogram<u64>, q: f64) -> Option<f64> {
+    (!h.is_empty()).then(|| h.value_at_quantile(q) as f64 / 1000.0)
+}
 
 /// One measured run of `frames` frames.
 fn measure(
@@ -468,13 +472,13 @@ fn measure(
         max_ms: hist.max() as f64 / 1000.0,
         mean_ms: hist.mean() / 1000.0,
         jitter_std_ms: hist.stdev() / 1000.0,
-        graphs_p50_ms: (!graphs.is_empty()).then(|| graphs.value_at_quantile(0.5) as f64 / 1000.0),
-        graphs_p99_ms: (!graphs.is_empty()).then(|| graphs.value_at_quantile(0.99) as f64 / 1000.0),
-        pose_refine_p50_ms: (!refine.is_empty()).then(|| refine.value_at_quantile(0.5) as f64 / 1000.0),
-        pose_refine_p99_ms: (!refine.is_empty()).then(|| refine.value_at_quantile(0.99) as f64 / 1000.0),
-        stages_p50_ms: (!stages.is_empty()).then(|| stages.value_at_quantile(0.5) as f64 / 1000.0),
-        stages_p99_ms: (!stages.is_empty()).then(|| stages.value_at_quantile(0.99) as f64 / 1000.0),
-        preprocess_p50_ms: (!pre.is_empty()).then(|| pre.value_at_quantile(0.5) as f64 / 1000.0),
+        graphs_p50_ms: quantile_ms(&graphs, 0.5),
+        graphs_p99_ms: quantile_ms(&graphs, 0.99),
+        pose_refine_p50_ms: quantile_ms(&refine, 0.5),
+        pose_refine_p99_ms: quantile_ms(&refine, 0.99),
+        stages_p50_ms: quantile_ms(&stages, 0.5),
+        stages_p99_ms: quantile_ms(&stages, 0.99),
+        preprocess_p50_ms: quantile_ms(&pre, 0.5),
         cpu_ms_per_frame: 1000.0 * cpu / frames.max(1) as f64,
         tail,
         verdict: verdict.into(),
@@ -531,6 +535,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         all.push(r);
     }
     let med = |f: fn(&RunStats) -> f64| median(all.iter().map(f).collect());
+    // a stage figure exists in every run or in none (it depends on the API only)
+    let med_opt = |f: fn(&RunStats) -> Option<f64>| all.iter().map(f).collect::<Option<Vec<f64>>>().map(median);
+    let worst_opt =
+        |f: fn(&RunStats) -> Option<f64>| all.iter().map(f).collect::<Option<Vec<f64>>>().map(|v| worst(v.into_iter()));
     let p50 = med(|r| r.p50_ms);
     let p99 = worst(all.iter().map(|r| r.p99_ms));
     let judged = all.iter().all(|r| r.verdict == "PASS");
@@ -541,14 +549,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         "FAIL"
     };
-    let graphs_p50 = all.iter().map(|r| r.graphs_p50_ms).collect::<Option<Vec<f64>>>().map(median);
-    let graphs_p99 = all.iter().map(|r| r.graphs_p99_ms).collect::<Option<Vec<f64>>>().map(|v| worst(v.into_iter()));
-    let refine_p50 = all.iter().map(|r| r.pose_refine_p50_ms).collect::<Option<Vec<f64>>>().map(median);
-    let refine_p99 =
-        all.iter().map(|r| r.pose_refine_p99_ms).collect::<Option<Vec<f64>>>().map(|v| worst(v.into_iter()));
-    let preprocess_p50 = all.iter().map(|r| r.preprocess_p50_ms).collect::<Option<Vec<f64>>>().map(median);
-    let stages_p50 = all.iter().map(|r| r.stages_p50_ms).collect::<Option<Vec<f64>>>().map(median);
-    let stages_p99 = all.iter().map(|r| r.stages_p99_ms).collect::<Option<Vec<f64>>>().map(|v| worst(v.into_iter()));
+    let graphs_p50 = med_opt(|r| r.graphs_p50_ms);
+    let graphs_p99 = worst_opt(|r| r.graphs_p99_ms);
+    let refine_p50 = med_opt(|r| r.pose_refine_p50_ms);
+    let refine_p99 = worst_opt(|r| r.pose_refine_p99_ms);
+    let preprocess_p50 = med_opt(|r| r.preprocess_p50_ms);
+    let stages_p50 = med_opt(|r| r.stages_p50_ms);
+    let stages_p99 = worst_opt(|r| r.stages_p99_ms);
     let report = Report {
         api: args.api,
         pace: args.pace,
