@@ -31,6 +31,11 @@ pub const HUBER: f32 = 0.08;
 /// Reference pixels with a smaller intensity gradient (per pixel) carry no information on
 /// the motion and are skipped.
 const MIN_GRADIENT: f32 = 0.01;
+/// Radius of the median over the previous frame's depth at the finest level, a row pass then
+/// a column pass (see `DirectAligner::prepare_depth`): 3 = 7 pixels of the pose input. Paper-
+/// protocol fr1_xyz, 300 frames, path scale: none 0.63, 5×5 0.95, 7 + 7 0.97, 11 + 11 1.01 —
+/// but the wider the median, the more it blurs depth edges and the rotation gets worse.
+const DEPTH_MEDIAN_RADIUS: usize = 3;
 /// Points closer than this (m) after the warp are not projected.
 const MIN_DEPTH_M: f32 = 0.05;
 /// The refined pose is kept only if at least this share of the reference pixels warps
@@ -85,9 +90,9 @@ struct Level {
     height: usize,
     current: Vec<f32>,
     previous: Vec<f32>,
-    /// Depth of the previous frame (m, 0 = none) and of the current one, for the next frame.
-    previous_depth: Vec<f32>,
-    current_depth: Vec<f32>,
+    /// Depth of the reference pixels (m, 0 = none): the previous frame's depth, median-filtered
+    /// at the finest level, valid means of that below.
+    depth: Vec<f32>,
     /// Reference pixels: point in the previous camera (m), intensity, Jacobian row.
     points: Vec<[f32; 3]>,
     intensity: Vec<f32>,
@@ -103,8 +108,7 @@ impl Level {
             height,
             current: vec![0.0; n],
             previous: vec![0.0; n],
-            previous_depth: vec![0.0; n],
-            current_depth: vec![0.0; n],
+            depth: vec![0.0; n],
             points: vec![[0.0; 3]; n],
             intensity: vec![0.0; n],
             jacobian: vec![[0.0; 6]; n],
@@ -127,14 +131,21 @@ struct Normal {
 #[derive(Debug)]
 pub struct DirectAligner {
     levels: Vec<Level>,
+    /// Depth of the current frame (m, 0 = none, finest level), for the next frame, and of the
+    /// previous one as the engine gave it.
+    current_depth: Vec<f32>,
+    previous_depth: Vec<f32>,
+    /// The row pass of the depth median (finest level).
+    median_scratch: Vec<f32>,
     has_previous: bool,
 }
 
 impl DirectAligner {
     /// Buffers for images of `width`×`height` (the pose graph's input) and its halvings.
     pub fn new(width: usize, height: usize) -> Self {
-        let levels = (0..LEVELS).map(|l| Level::new((width >> l).max(1), (height >> l).max(1))).collect();
-        Self { levels, has_previous: false }
+        let levels: Vec<Level> = (0..LEVELS).map(|l| Level::new((width >> l).max(1), (height >> l).max(1))).collect();
+        let n = levels.first().map_or(0, |l| l.width * l.height);
+        Self { levels, current_depth: vec![0.0; n], previous_depth: vec![0.0; n], median_scratch: vec![0.0; n], has_previous: false }
     }
 
     /// Forgets the previous frame.
@@ -163,17 +174,30 @@ impl DirectAligner {
         }
     }
 
-    /// The current frame's depth (m, at `width`×`height`, any size), kept for the next frame.
+    /// The current frame's depth (m, at `width`×`height`, any size), kept for the next frame
+    /// at the finest level's size. Its pyramid is built when it is the previous frame's, in
+    /// [`Self::align`], which runs beside the depth graph, not after it.
+    pub fn set_current_depth(&mut self, depth: &[f32], width: usize, height: usize) {
+        let Some(first) = self.levels.first() else { return };
+        crate::preprocess::resample_plane(depth, width, height, &mut self.current_depth, first.width, first.height);
+    }
+
+    /// The reference depth of every level from the previous frame's depth: a median at the
+    /// finest level, because a depth net fed noisy samples leaves outliers in its depth, and
+    /// an outlier too near has a large inverse depth, so its Jacobian dominates the normal
+    /// equations and biases the translation short (docs/design.md §3, "Pose refinement").
     /// Coarser levels take the mean of the valid depths under each pixel: the engine's own
     /// sparse-depth reduction, so a missing depth is never averaged in as a zero.
-    pub fn set_current_depth(&mut self, depth: &[f32], width: usize, height: usize) {
+    fn prepare_depth(&mut self) {
         let Some(first) = self.levels.first_mut() else { return };
-        crate::preprocess::resample_plane(depth, width, height, &mut first.current_depth, first.width, first.height);
+        let (w, h) = (first.width, first.height);
+        median_1d(&self.previous_depth, &mut self.median_scratch, w, h, 1, w);
+        median_1d(&self.median_scratch, &mut first.depth, h, w, w, 1);
         for l in 1..self.levels.len() {
             let (finer, coarser) = self.levels.split_at_mut(l);
             let (Some(f), Some(c)) = (finer.last(), coarser.first_mut()) else { continue };
-            let plane = SparseDepth::packed_f32(&f.current_depth, f.width as u32, f.height as u32);
-            crate::preprocess::sparse_depth_to_input(&plane, c.width, c.height, 1.0, &mut c.current_depth);
+            let plane = SparseDepth::packed_f32(&f.depth, f.width as u32, f.height as u32);
+            crate::preprocess::sparse_depth_to_input(&plane, c.width, c.height, 1.0, &mut c.depth);
         }
     }
 
@@ -182,8 +206,8 @@ impl DirectAligner {
     pub fn commit(&mut self) {
         for level in &mut self.levels {
             std::mem::swap(&mut level.current, &mut level.previous);
-            std::mem::swap(&mut level.current_depth, &mut level.previous_depth);
         }
+        std::mem::swap(&mut self.current_depth, &mut self.previous_depth);
         self.has_previous = true;
     }
 
@@ -199,6 +223,7 @@ impl DirectAligner {
         if !self.has_previous {
             return (*network, quality);
         }
+        self.prepare_depth();
         for (l, level) in self.levels.iter_mut().enumerate() {
             prepare_reference(level, &level_intrinsics(k, l));
         }
@@ -278,6 +303,37 @@ fn halve(src: &[f32], src_w: usize, dst: &mut [f32], dst_w: usize, dst_h: usize)
     }
 }
 
+/// Median of the valid (positive, finite) values among the 2r+1 pixels around each pixel of
+/// `src` along one axis — rows when `step` is 1, columns when it is the row length — into
+/// `dst`; a pixel without depth stays without (the median does not fill holes). A row pass
+/// then a column pass is the separable approximation of the (2r+1)² median: nearly as robust
+/// to outliers, and linear instead of quadratic in r.
+fn median_1d(src: &[f32], dst: &mut [f32], len: usize, count: usize, step: usize, line_step: usize) {
+    let r = DEPTH_MEDIAN_RADIUS;
+    let mut window = [0.0f32; 2 * DEPTH_MEDIAN_RADIUS + 1];
+    for line in 0..count {
+        let base = line * line_step;
+        for x in 0..len {
+            let at = |k: usize| src.get(base + k * step).copied().filter(|v| v.is_finite() && *v > 0.0);
+            let Some(out) = dst.get_mut(base + x * step) else { return };
+            if at(x).is_none() {
+                *out = 0.0;
+                continue;
+            }
+            let mut n = 0;
+            for v in (x.saturating_sub(r)..(x + r + 1).min(len)).filter_map(at) {
+                if let Some(slot) = window.get_mut(n) {
+                    *slot = v;
+                    n += 1;
+                }
+            }
+            let valid = window.get_mut(..n).unwrap_or(&mut []);
+            let (_, m, _) = valid.select_nth_unstable_by(n / 2, f32::total_cmp);
+            *out = *m;
+        }
+    }
+}
+
 /// Reference points, intensities and Jacobians of the previous image at one level.
 fn prepare_reference(level: &mut Level, k: &[f32; 4]) {
     let [fx, fy, cx, cy] = *k;
@@ -290,7 +346,7 @@ fn prepare_reference(level: &mut Level, k: &[f32; 4]) {
                 let i = (y as isize + dy) as usize * w + (x as isize + dx) as usize;
                 level.previous.get(i).copied().unwrap_or(0.0)
             };
-            let z = level.previous_depth.get(y * w + x).copied().unwrap_or(0.0);
+            let z = level.depth.get(y * w + x).copied().unwrap_or(0.0);
             if !z.is_finite() || z <= MIN_DEPTH_M {
                 continue;
             }
@@ -431,6 +487,24 @@ mod tests {
         assert!(q.refined, "{q:?}");
         assert!(t_err < 0.003 && r_err < 0.1, "error {:.1} mm {:.3}°, {q:?}", t_err * 1e3, r_err);
         assert!(q.inlier_share > 0.9 && q.warped_share > 0.8, "{q:?}");
+    }
+
+    #[test]
+    fn depth_outliers_too_near_do_not_shorten_the_motion() {
+        // One pixel in seven placed at a quarter of its depth: without the median the
+        // translation came out 0.2 of the truth on this plane.
+        let truth = Isometry3::from_parts(Translation3::new(0.04, 0.0, 0.02), rotation_xyz(0.0, 0.01, 0.0));
+        let mut a = DirectAligner::new(W, H);
+        a.set_current_image(&render(&Isometry3::identity()));
+        let depth: Vec<f32> = (0..W * H)
+            .map(|i| if i.wrapping_mul(2_654_435_761) % 7 == 0 { PLANE_Z_M as f32 / 4.0 } else { PLANE_Z_M as f32 })
+            .collect();
+        a.set_current_depth(&depth, W, H);
+        a.commit();
+        a.set_current_image(&render(&truth));
+        let (got, q) = a.align(&K, &Isometry3::identity(), &Isometry3::identity());
+        let scale = got.translation.vector.norm() / truth.translation.vector.norm();
+        assert!(q.refined && (scale - 1.0).abs() < 0.05, "scale {scale:.3}, {q:?}");
     }
 
     #[test]
