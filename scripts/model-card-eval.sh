@@ -9,7 +9,9 @@
 #   3. the real validation sequences of train/real_data_sources.json (never trained on),
 #      paper protocol, clean, 32-beam LiDAR and VIO points, when they have been extracted
 #      (python -m dfinenet_train.real_data);
-#   4. one real KITTI frame with its own LiDAR scan.
+#   4. one real KITTI frame with its own LiDAR scan;
+#   5. the pose, paper protocol, over longer runs (no baselines): 300 frames of each real
+#      validation sequence, the 60 simulated frames of each test sequence.
 # Two jobs at a time (the machine's two cores).
 #
 #   bash scripts/model-card-eval.sh [OUT_DIR]     (default /var/tmp/dfinenet-model-card)
@@ -33,12 +35,13 @@ frames="${DFN_EVAL_FRAMES:-30}" sensor_frames="${DFN_EVAL_SENSOR_FRAMES:-10}" re
 real="${DFN_REAL:-/var/tmp/dfinenet-real}"
 jobs="$out/jobs.txt"; : >"$jobs"
 
+sim_frames=60   # simulated per test sequence
 # scene seed motion: the test split (training used seeds 100–111, see MODEL_CARD.md)
 split=("room 900 handheld" "room 901 aerial" "corridor 900 handheld" "corridor 901 ground" "street 900 handheld")
 for spec in "${split[@]}"; do
   read -r scene seed motion <<<"$spec"
   seq="$out/test/${scene}_${seed}_${motion}"
-  [ -f "$seq/groundtruth.txt" ] || "$bin" sim --out "$seq" --frames 60 --seed "$seed" --scene "$scene" \
+  [ -f "$seq/groundtruth.txt" ] || "$bin" sim --out "$seq" --frames "$sim_frames" --seed "$seed" --scene "$scene" \
     --motion "$motion" --sensor paper --intrinsics fr1 --moving 1 >/dev/null
   for input in paper clean; do echo "$seq $input $frames $(basename "$seq")" >>"$jobs"; done
   if [ "$scene" != street ]; then
@@ -60,6 +63,18 @@ score() { # sequence input frames name
 }
 export -f score; export bin out model
 xargs -P 2 -L 1 bash -c 'score "$@"' _ <"$jobs"
+
+# Pose over longer runs than the depth's (no baselines to compute, so cheap): paper-protocol
+# input, DFN_EVAL_POSE_FRAMES of each real validation sequence (default 300, 10 s at 30 Hz),
+# every simulated frame of the test split. Writes OUT_DIR/pose_<sequence>.json.
+pose_frames="${DFN_EVAL_POSE_FRAMES:-300}"
+pose() { # sequence frames name
+  "$bin" run --input "$1" --out "$out/pose_run_$3" --model "$model" --corrupt paper --seed 1 --frames "$2" --quiet >/dev/null
+  "$bin" eval --gt "$1" --pred "$out/pose_run_$3" --frames "$2" --json "$out/pose_$3.json" >/dev/null
+  echo "pose $3" >&2
+}
+export -f pose
+awk -v n="$pose_frames" -v m="$sim_frames" '$2 == "paper" { print $1, ($4 ~ /^real_/ ? n : m), $4 }' "$jobs" | xargs -r -P 2 -L 1 bash -c 'pose "$@"' _
 
 # One real frame: KITTI depth completion 2011_09_26 drive 0001 frame 5 (CC BY-NC-SA; read in
 # place from the shared data folder, never copied into the project), laid out as a one-frame

@@ -7,7 +7,8 @@ with the depth targets of the model card checked and printed as PASS/FAIL:
 - the synthetic indoor test split, per sensor: ours against the best classical baseline;
 - the real KITTI frame with its LiDAR scan: RMSE ≤ IP-Basic.
 
-Then pose (ours vs constant identity). Standard library only.
+Then pose: ours against identity and the constant-velocity priors, with the pose targets
+checked per sequence. Standard library only.
 
   python3 scripts/model_card_table.py OUT_DIR
 """
@@ -104,16 +105,23 @@ if "kitti_velodyne" in reports:
     print(table(ms) + "\n")
     print(check(f"KITTI frame: RMSE {ms[OURS]['rmse_mm']:.0f} mm ≤ IP-Basic {ms[IP_BASIC]['rmse_mm']:.0f} mm", ms[OURS]["rmse_mm"] <= ms[IP_BASIC]["rmse_mm"]) + "\n")
 
+# Pose: the longer pose-only runs of the script (pose_<sequence>.json) where there are some,
+# else the depth runs' first frames.
+poses = {p.stem[len("pose_") :]: json.loads(p.read_text())["ours"] for p in sorted(out.glob("pose_*.json"))}
+pose_runs = {s: poses.get(s) or reports[f"{s}_paper"]["ours"] for s in real + sim if s in poses or f"{s}_paper" in reports}
+KINDS = ("pose", "identity_pose", "constant_velocity_pose", "constant_velocity_truth_pose")
+
+
+def cells(runs: list[dict], key: str, scale: float, fmt: str) -> str:
+    return " / ".join(format(r[key] * scale, fmt) if r.get(key) is not None else "–" for r in runs)
+
+
 print("**Pose (paper-protocol input), per sequence: ours / identity / constant velocity from our own past (CV own, causal) / constant velocity from the true past (CV true)**\n")
-print("| sequence | frames | ATE (m) | RPE trans (mm) | RPE rot (deg) | path scale (ours) | targets |")
-print("|---|---:|---|---|---|---:|---|")
+print("| sequence | frames | RPE trans (mm) | RPE rot (deg) | path scale (ours) | targets |")
+print("|---|---:|---|---|---:|---|")
 pose_verdicts = []
-for s in real + sim:
-    if f"{s}_paper" not in reports:
-        continue
-    o = reports[f"{s}_paper"]["ours"]
-    runs = [o["pose"], o["identity_pose"], o.get("constant_velocity_pose") or {}, o.get("constant_velocity_truth_pose") or {}]
-    cell = lambda key, scale, fmt: " / ".join(format(r[key] * scale, fmt) if key in r else "–" for r in runs)  # noqa: E731
+for s, o in pose_runs.items():
+    runs = [o.get(k) or {} for k in KINDS]
     ours, ident, cv = runs[0], runs[1], runs[2]
     checks = {
         "trans ≤ 0.5×identity": ours["rpe_trans_rmse_m"] <= 0.5 * ident["rpe_trans_rmse_m"],
@@ -125,9 +133,15 @@ for s in real + sim:
     failed = [k for k, ok in checks.items() if not ok]
     pose_verdicts.append((s, not failed))
     verdict = "PASS" if not failed else "FAIL: " + ", ".join(failed)
-    print(f"| {s} | {ours['poses']} | {cell('ate_rmse_m', 1, '.3f')} | {cell('rpe_trans_rmse_m', 1000, '.1f')} | {cell('rpe_rot_rmse_deg', 1, '.3f')} | {ours.get('path_scale', 0.0):.2f} | {verdict} |")
+    print(f"| {s} | {ours['poses']} | {cells(runs, 'rpe_trans_rmse_m', 1000, '.1f')} | {cells(runs, 'rpe_rot_rmse_deg', 1, '.3f')} | {ours.get('path_scale', 0.0):.2f} | {verdict} |")
 if pose_verdicts:
-    print(f"\n**Pose targets: {sum(ok for _, ok in pose_verdicts)} of {len(pose_verdicts)} sequences PASS** (RPE translation and rotation ≤ 0.5 × identity and below CV own, path scale within 10 %)")
+    print(f"\n**Pose targets: {sum(ok for _, ok in pose_verdicts)} of {len(pose_verdicts)} sequences PASS** (RPE translation and rotation ≤ 0.5 × identity and below CV own, path scale within 10 %)\n")
+    print("**Pose over longer spans, same runs: ours / identity / CV own / CV true** (ATE after a rigid and after a similarity alignment; RPE over 1 s, – where a run is shorter)\n")
+    print("| sequence | ATE (m) | ATE sim(3) (m) | RPE 1 s trans (mm) | RPE 1 s rot (deg) |")
+    print("|---|---|---|---|---|")
+    for s, o in pose_runs.items():
+        runs = [o.get(k) or {} for k in KINDS]
+        print(f"| {s} | {cells(runs, 'ate_rmse_m', 1, '.3f')} | {cells(runs, 'ate_scaled_rmse_m', 1, '.3f')} | {cells(runs, 'rpe_1s_trans_rmse_m', 1000, '.0f')} | {cells(runs, 'rpe_1s_rot_rmse_deg', 1, '.2f')} |")
 
 passed = sum(ok for _, ok in verdicts)
 print(f"\n**Depth targets: {passed} of {len(verdicts)} PASS**" + "".join(f"\n- {'PASS' if ok else 'FAIL'}: {w}" for w, ok in verdicts))

@@ -40,6 +40,17 @@ pub struct PoseMetrics {
     /// The estimate's path length over the true one (1 = right scale); 0 when unknown.
     #[serde(default)]
     pub path_scale: f64,
+    /// ATE after a similarity alignment (rotation, translation and scale), m: the error of
+    /// the trajectory's shape whatever its scale.
+    #[serde(default)]
+    pub ate_scaled_rmse_m: f64,
+    /// RPE over 1 s (matched poses as many frames apart as the ground truth has per second):
+    /// translation RMSE, m; `None` when the run is shorter than that.
+    #[serde(default)]
+    pub rpe_1s_trans_rmse_m: Option<f64>,
+    /// RPE over 1 s: rotation RMSE, degrees.
+    #[serde(default)]
+    pub rpe_1s_rot_rmse_deg: Option<f64>,
 }
 
 /// What a run or an evaluation measured.
@@ -102,17 +113,33 @@ impl Latency {
     }
 }
 
+/// Frames per second of a trajectory: one over its median time step, rounded (1 when it
+/// has fewer than two poses or does not advance).
+fn frames_per_second(poses: &[trajectory::Stamped]) -> usize {
+    let mut steps: Vec<f64> = poses.windows(2).map(|w| w[1].0 - w[0].0).filter(|dt| *dt > 0.0).collect();
+    steps.sort_by(f64::total_cmp);
+    match steps.get(steps.len() / 2) {
+        Some(dt) => ((1.0 / dt).round() as usize).max(1),
+        None => 1,
+    }
+}
+
 /// ATE and RPE of `estimate` against `reference`, both `T_world←cam` with timestamps.
 pub fn pose_metrics(reference: &[trajectory::Stamped], estimate: &[trajectory::Stamped]) -> Option<PoseMetrics> {
     let pairs = trajectory::associate(reference, estimate, 0.01);
     let (ate, _) = trajectory::ate(&pairs).ok()?;
+    let (ate_scaled, _) = trajectory::ate_scaled(&pairs).ok()?;
     let (t, r) = trajectory::rpe(&pairs).ok()?;
+    let one_second = trajectory::rpe_over(&pairs, frames_per_second(reference)).ok();
     Some(PoseMetrics {
         ate_rmse_m: ate.rmse,
         rpe_trans_rmse_m: t.rmse,
         rpe_rot_rmse_deg: r.rmse,
         poses: pairs.len(),
         path_scale: trajectory::path_length_ratio(&pairs).unwrap_or(0.0),
+        ate_scaled_rmse_m: ate_scaled.rmse,
+        rpe_1s_trans_rmse_m: one_second.map(|(t, _)| t.rmse),
+        rpe_1s_rot_rmse_deg: one_second.map(|(_, r)| r.rmse),
     })
 }
 
@@ -173,15 +200,21 @@ pub const DEPTH_HEADER: &str =
 
 /// A Markdown table row of pose metrics.
 pub fn pose_row(name: &str, p: &PoseMetrics) -> String {
+    let opt = |v: Option<f64>, digits: usize| v.map_or_else(|| "–".to_string(), |v| format!("{v:.digits$}"));
     format!(
-        "| {name:<22} | {:>10.4} | {:>12.4} | {:>13.3} | {:>10.3} |",
-        p.ate_rmse_m, p.rpe_trans_rmse_m, p.rpe_rot_rmse_deg, p.path_scale
+        "| {name:<22} | {:>10.4} | {:>9.4} | {:>12.4} | {:>13.3} | {:>12} | {:>12} | {:>10.3} |",
+        p.ate_rmse_m,
+        p.ate_scaled_rmse_m,
+        p.rpe_trans_rmse_m,
+        p.rpe_rot_rmse_deg,
+        opt(p.rpe_1s_trans_rmse_m, 4),
+        opt(p.rpe_1s_rot_rmse_deg, 3),
+        p.path_scale
     )
 }
 
 /// Header of [`pose_row`] tables.
-pub const POSE_HEADER: &str =
-    "| pose                   | ATE RMSE (m) | RPE trans (m) | RPE rot (deg) | path scale |\n|---|---:|---:|---:|---:|";
+pub const POSE_HEADER: &str = "| pose                   | ATE RMSE (m) | ATE sim(3) (m) | RPE trans (m) | RPE rot (deg) | RPE 1 s trans (m) | RPE 1 s rot (deg) | path scale |\n|---|---:|---:|---:|---:|---:|---:|---:|";
 
 /// What `dfinenet run` prints.
 pub fn run_text(s: &crate::run::RunSummary) -> String {
@@ -273,5 +306,22 @@ mod tests {
         let i = pose_metrics(&stopping, &stopping.iter().map(|(t, _)| (*t, Isometry3::identity())).collect::<Vec<_>>())
             .unwrap();
         assert!(m.rpe_trans_rmse_m < i.rpe_trans_rmse_m, "{m:?} vs identity {i:?}");
+    }
+
+    #[test]
+    fn rpe_over_one_second_needs_a_second_of_poses() {
+        // 30 Hz: a second is 30 frames apart, so 31 poses give one pair and 30 none
+        let halved = |poses: &[trajectory::Stamped]| -> Vec<trajectory::Stamped> {
+            poses.iter().map(|(t, p)| (*t, Isometry3::from_parts((p.translation.vector * 0.5).into(), p.rotation))).collect()
+        };
+        let long = moving(31, 31);
+        let m = pose_metrics(&long, &halved(&long)).unwrap();
+        // half of a 30 cm second is missing; the shape is right, so only the scaled ATE is ~0
+        assert!((m.rpe_1s_trans_rmse_m.unwrap() - 0.15).abs() < 0.01, "{m:?}");
+        assert!(m.rpe_1s_rot_rmse_deg.unwrap() < 1e-6 && m.ate_scaled_rmse_m < 1e-9 && m.ate_rmse_m > 0.01, "{m:?}");
+        let short = moving(30, 30);
+        let m = pose_metrics(&short, &short).unwrap();
+        assert_eq!((m.rpe_1s_trans_rmse_m, m.rpe_1s_rot_rmse_deg), (None, None));
+        assert_eq!(frames_per_second(&short), 30);
     }
 }

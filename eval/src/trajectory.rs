@@ -1,6 +1,6 @@
-//! Trajectory metrics: ATE after a rigid alignment and RPE over consecutive frames,
-//! defined as the `evo` package computes `evo_ape --align` (translation part) and
-//! `evo_rpe --delta 1` so the two can be cross-checked.
+//! Trajectory metrics: ATE after a rigid or a similarity alignment and RPE over a fixed
+//! number of frames, defined as the `evo` package computes `evo_ape --align [--correct_scale]`
+//! (translation part) and `evo_rpe --delta N --delta_unit f`, so the two can be cross-checked.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, SVD};
 
@@ -46,6 +46,17 @@ pub fn associate(reference: &[Stamped], estimate: &[Stamped], max_dt: f64) -> Ve
 /// The rigid transform (no scale) that best maps `from` onto `to` in the least-squares
 /// sense (Umeyama 1991 with the scale fixed to 1; Horn's closed form).
 pub fn align_rigid(from: &[Point3<f64>], to: &[Point3<f64>]) -> Isometry3<f64> {
+    umeyama(from, to, false).0
+}
+
+/// The similarity — rigid transform and scale `s`, `to ≈ s·R·from + t` — that best maps
+/// `from` onto `to` in the least-squares sense (Umeyama 1991). Returns the rigid part (with
+/// the translation for the scaled points) and `s`.
+pub fn align_similarity(from: &[Point3<f64>], to: &[Point3<f64>]) -> (Isometry3<f64>, f64) {
+    umeyama(from, to, true)
+}
+
+fn umeyama(from: &[Point3<f64>], to: &[Point3<f64>], with_scale: bool) -> (Isometry3<f64>, f64) {
     let n = from.len().min(to.len()).max(1) as f64;
     let mean = |ps: &[Point3<f64>]| ps.iter().fold(Vector3::zeros(), |acc, p| acc + p.coords) / n;
     let (mf, mt) = (mean(from), mean(to));
@@ -56,15 +67,21 @@ pub fn align_rigid(from: &[Point3<f64>], to: &[Point3<f64>]) -> Isometry3<f64> {
     cov /= n;
     let svd = SVD::new(cov, true, true);
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return Isometry3::identity();
+        return (Isometry3::identity(), 1.0);
     };
     let mut s = Matrix3::identity();
     if (u * v_t).determinant() < 0.0 {
         s[(2, 2)] = -1.0; // a reflection is not a rotation
     }
     let r = Rotation3::from_matrix_unchecked(u * s * v_t);
-    let t = mt - r * mf;
-    Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_rotation_matrix(&r))
+    let variance = from.iter().map(|f| (f.coords - mf).norm_squared()).sum::<f64>() / n;
+    let scale = if with_scale && variance > 0.0 {
+        (svd.singular_values.component_mul(&s.diagonal())).sum() / variance
+    } else {
+        1.0
+    };
+    let t = mt - r * mf * scale;
+    (Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_rotation_matrix(&r)), scale)
 }
 
 /// Summary statistics of per-pose errors.
@@ -111,6 +128,24 @@ pub fn ate(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, Is
     Ok((ErrorStats::of(errors), align))
 }
 
+/// Absolute trajectory error after aligning the estimate to the reference with
+/// [`align_similarity`] (rotation, translation and scale), metres: the error of the
+/// trajectory's shape whatever its scale. Returns the scale too. Needs 3 matched poses.
+pub fn ate_scaled(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, f64), TrajectoryError> {
+    if pairs.len() < 3 {
+        return Err(TrajectoryError::TooFewMatches { found: pairs.len(), needed: 3, max_dt: f64::NAN });
+    }
+    let reference: Vec<Point3<f64>> = pairs.iter().map(|(r, _)| Point3::from(r.translation.vector)).collect();
+    let estimate: Vec<Point3<f64>> = pairs.iter().map(|(_, e)| Point3::from(e.translation.vector)).collect();
+    let (align, scale) = align_similarity(&estimate, &reference);
+    let errors = reference
+        .iter()
+        .zip(&estimate)
+        .map(|(r, e)| (r.coords - (align.rotation * e.coords * scale + align.translation.vector)).norm())
+        .collect();
+    Ok((ErrorStats::of(errors), scale))
+}
+
 /// Trajectory scale: the estimate's path length over the reference's, over the matched
 /// poses (1 = right scale; a monocular-like estimate that halves every step gives 0.5).
 /// `None` when the reference does not move.
@@ -125,16 +160,24 @@ pub fn path_length_ratio(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Option<f
     (reference > 0.0).then(|| estimate / reference)
 }
 
-/// Relative pose error over consecutive matched poses: for each step,
-/// `E = (Q_i⁻¹ Q_{i+1})⁻¹ (P_i⁻¹ P_{i+1})`; returns (translation errors in m, rotation
-/// errors in degrees). Needs 2 matched poses.
+/// Relative pose error over consecutive matched poses: [`rpe_over`] one frame.
 pub fn rpe(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, ErrorStats), TrajectoryError> {
-    if pairs.len() < 2 {
-        return Err(TrajectoryError::TooFewMatches { found: pairs.len(), needed: 2, max_dt: f64::NAN });
+    rpe_over(pairs, 1)
+}
+
+/// Relative pose error over matched poses `delta` frames apart (at least 1): for each i,
+/// `E = (Q_i⁻¹ Q_{i+δ})⁻¹ (P_i⁻¹ P_{i+δ})`; returns (translation errors in m, rotation
+/// errors in degrees). Needs `delta + 1` matched poses.
+pub fn rpe_over(
+    pairs: &[(Isometry3<f64>, Isometry3<f64>)],
+    delta: usize,
+) -> Result<(ErrorStats, ErrorStats), TrajectoryError> {
+    let delta = delta.max(1);
+    if pairs.len() <= delta {
+        return Err(TrajectoryError::TooFewMatches { found: pairs.len(), needed: delta + 1, max_dt: f64::NAN });
     }
     let (mut t, mut r) = (Vec::new(), Vec::new());
-    for w in pairs.windows(2) {
-        let [(q0, p0), (q1, p1)] = [w[0], w[1]];
+    for (&(q0, p0), &(q1, p1)) in pairs.iter().zip(&pairs[delta..]) {
         let e = (q0.inverse() * q1).inverse() * (p0.inverse() * p1);
         t.push(e.translation.vector.norm());
         r.push(e.rotation.angle().to_degrees());
@@ -237,6 +280,39 @@ mod tests {
         assert!((ratio(&half) - 0.5).abs() < 1e-9);
         let still: Vec<Stamped> = reference.iter().map(|(t, _)| (*t, Isometry3::identity())).collect();
         assert_eq!(path_length_ratio(&associate(&still, &still, 0.01)), None);
+    }
+
+    #[test]
+    fn a_scaled_copy_has_zero_ate_after_a_similarity_alignment_only() {
+        let reference = path(60);
+        let moved = Isometry3::from_parts(Translation3::new(0.5, 2.0, -1.0), UnitQuaternion::from_euler_angles(0.2, 0.4, -0.9));
+        let scaled: Vec<Stamped> = reference
+            .iter()
+            .map(|(t, p)| (*t, moved * Isometry3::from_parts(Translation3::from(p.translation.vector * 0.6), p.rotation)))
+            .collect();
+        let pairs = associate(&reference, &scaled, 0.01);
+        let (ate_sim, scale) = ate_scaled(&pairs).unwrap();
+        assert!(ate_sim.rmse < 1e-9 && (scale - 1.0 / 0.6).abs() < 1e-9, "{ate_sim:?} scale {scale}");
+        assert!(ate(&pairs).unwrap().0.rmse > 0.05);
+        assert!(matches!(ate_scaled(&pairs[..2]), Err(TrajectoryError::TooFewMatches { .. })));
+    }
+
+    #[test]
+    fn rpe_over_a_gap_sees_a_drift_that_one_frame_hides() {
+        // a drift of 1 mm per frame along the world's x: 1 mm over one frame, 30 mm over 30
+        let reference = path(61);
+        let estimate: Vec<Stamped> = reference
+            .iter()
+            .enumerate()
+            .map(|(k, (t, p))| (*t, Isometry3::translation(0.001 * k as f64, 0.0, 0.0) * p))
+            .collect();
+        let pairs = associate(&reference, &estimate, 0.01);
+        let (one, _) = rpe_over(&pairs, 1).unwrap();
+        assert_eq!(rpe(&pairs).unwrap().0, one);
+        let (thirty, _) = rpe_over(&pairs, 30).unwrap();
+        assert_eq!(thirty.count, 31);
+        assert!((one.rmse - 0.001).abs() < 1e-9 && (thirty.rmse - 0.030).abs() < 1e-9, "{one:?} {thirty:?}");
+        assert!(matches!(rpe_over(&pairs[..30], 30), Err(TrajectoryError::TooFewMatches { needed: 31, .. })));
     }
 
     #[test]
