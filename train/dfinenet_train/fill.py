@@ -9,6 +9,15 @@ it that has any; the coarsest level falls back to the mean of all samples.
 It is written with AvgPool, Div, Where and nearest ×2 upsampling only, so it is exported into
 the depth graph and runs in the runtime exactly as in training — one rule, no copy. Depth is
 in whatever unit the caller uses (the graph works in metres).
+
+The smooth fill beside it is the mean of the samples in the 5×5 blocks of 4×4 pixels around
+a pixel's block (a normalised box filter at quarter resolution, upsampled nearest), the
+pull-push fill where those have none. Pull-push keeps every sample and spreads it over its
+neighbourhood, so under noisy input (σ = 0.5·D) it is as noisy as its samples: 515 mm RMSE on
+30 frames of TUM fr1_xyz against 112 mm for the smooth fill; with accurate input it is the
+other way round (51 against 85 mm). The net chooses between the two per pixel. At quarter
+resolution, because tract's AvgPool is slow at full resolution: a 15-pixel separable window
+at 320×240 cost 0.9 ms per pass, four passes.
 """
 
 from __future__ import annotations
@@ -19,6 +28,22 @@ import torch.nn.functional as F
 # 240×320 → 15×20 after four halvings; the next level would have odd sizes
 DEFAULT_LEVELS = 4
 _EPS = 1e-6
+
+
+SMOOTH_BLOCK, SMOOTH_BLOCKS = 4, 5
+
+
+def smooth_fill(sparse: torch.Tensor, fill: torch.Tensor, block: int = SMOOTH_BLOCK, blocks: int = SMOOTH_BLOCKS) -> torch.Tensor:
+    """Mean of the samples of `sparse` [B,1,H,W] (≤ 0 = missing) in the `blocks`×`blocks`
+    aligned blocks of block×block pixels around each pixel's block (`blocks` odd; H and W
+    divisible by `block`), `fill` where those hold none."""
+    valid = (sparse > 0).to(sparse.dtype)
+    # sums per block, then per window of blocks (the averaging factors cancel in the ratio)
+    total, count = F.avg_pool2d(sparse * valid, block), F.avg_pool2d(valid, block)
+    total, count = F.avg_pool2d(total, blocks, 1, blocks // 2), F.avg_pool2d(count, blocks, 1, blocks // 2)
+    mean = F.interpolate(total / count.clamp(min=_EPS), scale_factor=float(block), mode="nearest")
+    count = F.interpolate(count, scale_factor=float(block), mode="nearest")
+    return torch.where(count > 0, mean, fill)
 
 
 def pull_push(sparse: torch.Tensor, levels: int = DEFAULT_LEVELS) -> torch.Tensor:

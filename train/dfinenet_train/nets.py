@@ -25,6 +25,12 @@ samples, noisy samples to distrust).
   layers have ``realtime``'s names and shapes, so it fine-tunes from a ``realtime`` export.
   Measured worse than ``realtime`` after such a fine-tune (model card, graph-shape rules), so
   not shipped.
+- ``realtime-smooth``: ``realtime`` with a second classical fill in the graph, the 15×15 mean
+  of the samples (``fill.smooth_fill``), and a third prediction β that blends the correction's
+  base from the pull-push fill towards it: base = fill + β·(smooth − fill). Pull-push passes
+  every noisy sample on to its neighbourhood; the mean does not. β = 0 at initialisation, so
+  the zero-prediction net is still the pull-push fill, and it fine-tunes from ``realtime``
+  (its prediction layer's first two maps copied, β fresh).
 - ``paper``: Ma et al.'s depth completion net (separate RGB and sparse first convolutions,
   ResNet-34 encoder without stem downsampling, transposed-convolution decoder with skips)
   ending in the same pass-through prediction, and SfMLearner's PoseExpNet. No pretrained
@@ -37,7 +43,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .fill import pull_push
+from .fill import pull_push, smooth_fill
 
 DEPTH_FLOOR_M = 0.05
 MAX_LOG_CORRECTION = 4.0  # fill·e^±4: a factor 55 either way, and never inf
@@ -50,19 +56,29 @@ def conv_bn_relu(cin: int, cout: int, k: int = 3, stride: int = 1) -> nn.Sequent
 
 class PassThrough(nn.Module):
     """Prediction layer → depth in metres: δ and c from features at 1/`up` resolution, as
-    up×up sub-pixels (DepthToSpace), applied to the fill and the input samples."""
+    up×up sub-pixels (DepthToSpace), applied to the fill and the input samples. With
+    `blend`, a third map β ∈ [0, 1] moves the base of the correction from the pull-push fill
+    towards the smooth fill: base = fill + β·(smooth − fill), β = 0 at initialisation."""
 
-    def __init__(self, cin: int, up: int):
+    def __init__(self, cin: int, up: int, blend: bool = False):
         super().__init__()
         self.up = up
-        self.pred = nn.Conv2d(cin, 2 * up * up, 1)
+        self.pred = nn.Conv2d(cin, (3 if blend else 2) * up * up, 1)
         nn.init.zeros_(self.pred.weight)  # zero correction: the net starts as the fill
         nn.init.zeros_(self.pred.bias)
 
-    def forward(self, feats: torch.Tensor, sample_m: torch.Tensor, fill_m: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, feats: torch.Tensor, sample_m: torch.Tensor, fill_m: torch.Tensor, smooth_m: torch.Tensor | None = None
+    ) -> torch.Tensor:
         x = self.pred(feats)
         if self.up > 1:
             x = F.pixel_shuffle(x, self.up)
+        if smooth_m is not None and x.shape[1] > 2:
+            # not a sigmoid: β is exactly 0 at a zero prediction (the fill, a test). Not a
+            # clamp or ReLU either: their gradient at 0 is 0, so β would never leave it;
+            # (x + |x|)/2 is a ReLU whose gradient at 0 is ½
+            b = x[:, 2:3]
+            fill_m = fill_m + ((b + b.abs()) * 0.5).clamp(max=1.0) * (smooth_m - fill_m)
         delta = x[:, 0:1].clamp(-MAX_LOG_CORRECTION, MAX_LOG_CORRECTION)
         confidence = torch.sigmoid(x[:, 1:2]) * (sample_m > 0).to(x.dtype)
         depth = confidence * sample_m + (1.0 - confidence) * (fill_m * torch.exp(delta))
@@ -113,7 +129,7 @@ def up_to(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
 
 
 class RealtimeDepthNet(nn.Module):
-    def __init__(self, input_scale: float, width: float = 1.0, half_res_refine: bool = True):
+    def __init__(self, input_scale: float, width: float = 1.0, half_res_refine: bool = True, smooth_fill: bool = False):
         super().__init__()
         self.sparse_input = SparseInput(input_scale)
         c = [max(8, int(round(v * width))) for v in (16, 24, 32, 48, 64)]
@@ -129,10 +145,12 @@ class RealtimeDepthNet(nn.Module):
         self.ref1 = conv_bn_relu(c[1], c[1])
         self.lat1 = nn.Conv2d(c[1], c0, 1)
         self.ref0 = conv_bn_relu(c0, c0) if half_res_refine else nn.Identity()
-        self.head = PassThrough(c0, up=2)
+        self.head = PassThrough(c0, up=2, blend=smooth_fill)
+        self.use_smooth_fill = smooth_fill
 
     def forward(self, rgb: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
         sample_m, fill_m, stem_in = self.sparse_input(sparse)
+        smooth_m = smooth_fill(sample_m, fill_m) if self.use_smooth_fill else None
         x = torch.cat([self.rgb_stem(rgb), self.sparse_stem(stem_in)], 1)
         e1 = self.enc1(x)
         e2 = self.enc2(e1)
@@ -140,7 +158,7 @@ class RealtimeDepthNet(nn.Module):
         d2 = self.ref2(F.relu(up_to(self.lat3(e3), e2) + e2))
         d1 = self.ref1(F.relu(up_to(self.lat2(d2), e1) + e1))
         d0 = self.ref0(F.relu(up_to(self.lat1(d1), x) + x))
-        return self.head(d0, sample_m, fill_m)
+        return self.head(d0, sample_m, fill_m, smooth_m)
 
 
 class MaskDecoder(nn.Module):
@@ -301,6 +319,8 @@ def build(config: str, input_scale: float, with_mask: bool = True) -> tuple[nn.M
         return RealtimeDepthNet(input_scale), RealtimePoseNet(with_mask=with_mask)
     if config == "realtime-lean":
         return RealtimeDepthNet(input_scale, half_res_refine=False), RealtimePoseNet(with_mask=with_mask)
+    if config == "realtime-smooth":
+        return RealtimeDepthNet(input_scale, smooth_fill=True), RealtimePoseNet(with_mask=with_mask)
     if config == "paper":
         return PaperDepthNet(input_scale), PoseExpNet(with_mask=with_mask)
     raise ValueError(f"unknown config '{config}' (expected one of {', '.join(RESOLUTIONS)})")
@@ -310,5 +330,6 @@ def build(config: str, input_scale: float, with_mask: bool = True) -> tuple[nn.M
 RESOLUTIONS = {
     "realtime": ((240, 320), (120, 160)),
     "realtime-lean": ((240, 320), (120, 160)),
+    "realtime-smooth": ((240, 320), (120, 160)),
     "paper": ((480, 640), (240, 320)),
 }

@@ -35,7 +35,7 @@ from onnx import numpy_helper
 from .model import DFineNet
 
 # configuration → the configurations whose exported graphs it may start from (nets.py)
-FINE_TUNES_FROM = {"realtime-lean": {"realtime"}}
+FINE_TUNES_FROM = {"realtime-lean": {"realtime"}, "realtime-smooth": {"realtime"}}
 
 # graph → the submodule of DFineNet its node names are relative to, and their prefix
 GRAPHS = (("depth.onnx", "depth_net", "/net/"), ("pose.onnx", "pose_net", "/"))
@@ -87,6 +87,11 @@ def _conv_of(root: nn.Module, path: str) -> nn.Conv2d | None:
     return module if isinstance(module, nn.Conv2d) else None
 
 
+def _extends(mine: torch.Size, theirs: torch.Size) -> bool:
+    """Whether a convolution of shape `mine` has `theirs`'s inputs and kernel and more outputs."""
+    return len(mine) == len(theirs) and mine[1:] == theirs[1:] and mine[0] > theirs[0]
+
+
 def load_onnx_weights(model: DFineNet, folder: str | Path) -> str:
     """Copies every convolution of `folder`'s graphs into `model` (those both have, when
     the graphs are of another configuration); returns a summary."""
@@ -99,10 +104,19 @@ def load_onnx_weights(model: DFineNet, folder: str | Path) -> str:
         partial = theirs is not None and theirs in FINE_TUNES_FROM.get(model.config, set())
         init = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in graph.initializer}
         root = getattr(model, attr)
-        convs, left_out = [], []
+        convs, left_out, extended = [], [], []
         for path, names in _conv_modules(graph, prefix):
             conv = _conv_of(root, path)
             weight = init[names[0]]
+            if partial and conv is not None and _extends(conv.weight.shape, weight.shape):
+                # more output maps of the same inputs (a prediction layer that predicts one
+                # more thing): the graph's maps are the first ones, the rest keep their init
+                with torch.no_grad():
+                    conv.weight[: weight.shape[0]].copy_(weight)
+                    if conv.bias is not None and len(names) > 1:
+                        conv.bias[: weight.shape[0]].copy_(init[names[1]])
+                extended.append(path)
+                continue
             if conv is None or conv.weight.shape != weight.shape:
                 if not partial:
                     mine = "no such convolution" if conv is None else f"shape {tuple(conv.weight.shape)}"
@@ -128,7 +142,10 @@ def load_onnx_weights(model: DFineNet, folder: str | Path) -> str:
                     raise ValueError(f"{file}: {path} has a folded bias but neither a bias nor a BatchNorm")
         summary = f"{file}: {len(convs)} convolutions"
         if partial:
-            fresh = [n for n, m in root.named_modules() if isinstance(m, nn.Conv2d) and n not in convs]
-            summary += f" (graph of config '{theirs}'; left out: {', '.join(left_out) or 'none'}; fresh: {', '.join(fresh) or 'none'})"
+            fresh = [n for n, m in root.named_modules() if isinstance(m, nn.Conv2d) and n not in convs + extended]
+            summary += (
+                f" (graph of config '{theirs}'; left out: {', '.join(left_out) or 'none'}; "
+                f"extended: {', '.join(extended) or 'none'}; fresh: {', '.join(fresh) or 'none'})"
+            )
         done.append(summary)
     return "; ".join(done)

@@ -7,7 +7,7 @@ import torch
 
 from dfinenet_train import sensors
 from dfinenet_train.data import resize_depth
-from dfinenet_train.fill import pull_push
+from dfinenet_train.fill import pull_push, smooth_fill
 from dfinenet_train.model import DFineNet
 
 
@@ -49,7 +49,7 @@ def test_pull_push_of_a_constant_is_that_constant_and_of_nothing_is_zero():
 
 def test_a_net_with_zero_correction_outputs_the_fill_exactly():
     torch.manual_seed(3)
-    for config in ("realtime", "paper"):
+    for config in ("realtime", "realtime-smooth", "paper"):
         model = DFineNet(config)
         model.train()
         with torch.no_grad():  # BatchNorm statistics away from the identity
@@ -76,6 +76,33 @@ def test_a_trusted_sample_passes_through_whatever_the_correction():
     has = sparse > 0
     assert torch.allclose(depth[has], sparse[has], rtol=1e-6)
     assert torch.allclose(depth[~has], pull_push(sparse)[~has] * float(np.exp(0.7)), rtol=1e-5)
+
+
+def test_smooth_fill_is_the_mean_of_the_samples_in_the_blocks_around_and_the_fill_where_none():
+    sparse = torch.zeros(1, 1, 32, 48)  # 8×12 blocks of 4×4
+    sparse[0, 0, 10, 10], sparse[0, 0, 10, 12], sparse[0, 0, 30, 46] = 1.0, 3.0, 8.0  # blocks (2,2) (2,3) (7,11)
+    fill = pull_push(sparse)
+    smooth = smooth_fill(sparse, fill, block=4, blocks=5)
+    at = lambda y, x: float(smooth[0, 0, y, x])  # noqa: E731
+    assert at(10, 11) == pytest.approx(2.0) and at(4, 4) == pytest.approx(2.0)  # both within 2 blocks
+    assert at(0, 0) == pytest.approx(1.0)  # block (0,0): only the one in block column 2
+    assert at(10, 20) == pytest.approx(3.0)  # block (2,5): only the one in block column 3
+    assert at(31, 47) == pytest.approx(8.0) and at(20, 36) == pytest.approx(8.0)  # at the border, 2 blocks away
+    assert at(20, 20) == float(fill[0, 0, 20, 20])  # block (5,5): none within 2 blocks
+
+
+def test_the_blend_moves_the_base_to_the_smooth_fill():
+    model = DFineNet("realtime-smooth")
+    with torch.no_grad():
+        model.depth_net.head.pred.bias[8:] = 2.0  # β = min(1, 2): the smooth fill; δ = 0, c = ½
+    model.eval()
+    _, sparse = _sparse(seed=6)
+    with torch.no_grad():
+        depth = model.depth(torch.rand(1, 3, 240, 320), sparse)
+    smooth = smooth_fill(sparse, pull_push(sparse))
+    has = sparse > 0
+    assert torch.allclose(depth[~has], smooth[~has], rtol=1e-5)
+    assert torch.allclose(depth[has], 0.5 * (sparse[has] + smooth[has]), rtol=1e-5)
 
 
 def test_block_mean_reduction_is_unbiased_and_keeps_missing_missing():

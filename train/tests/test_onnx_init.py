@@ -61,8 +61,24 @@ def test_the_lean_configuration_starts_from_the_shipped_graphs_without_ref0():
     summary = load_onnx_weights(model, SHIPPED)
     # the depth graph's ref0 is left out and every convolution of the lean depth net came
     # from the graph: nothing of it is fresh
-    assert "depth.onnx: 13 convolutions (graph of config 'realtime'; left out: ref0.0; fresh: none)" in summary, summary
+    assert "depth.onnx: 13 convolutions (graph of config 'realtime'; left out: ref0.0; extended: none; fresh: none)" in summary, summary
     shipped = DFineNet("realtime")
     load_onnx_weights(shipped, SHIPPED)
     assert torch.equal(model.depth_net.enc1[0].weight, shipped.depth_net.enc1[0].weight)
     assert isinstance(model.depth_net.ref0, torch.nn.Identity)
+
+
+def test_the_smooth_configuration_extends_the_shipped_prediction_layer():
+    model = DFineNet("realtime-smooth")
+    summary = load_onnx_weights(model, SHIPPED)
+    assert "depth.onnx: 13 convolutions (graph of config 'realtime'; left out: none; extended: head.pred; fresh: none)" in summary, summary
+    shipped = DFineNet("realtime")
+    load_onnx_weights(shipped, SHIPPED)
+    mine, theirs = model.depth_net.head.pred, shipped.depth_net.head.pred
+    assert torch.equal(mine.weight[:8], theirs.weight) and torch.equal(mine.bias[:8], theirs.bias)
+    assert not mine.weight[8:].any() and not mine.bias[8:].any()  # β starts at 0: the shipped net
+    model.eval(), shipped.eval()
+    rgb, sparse = torch.rand(1, 3, 240, 320), torch.rand(1, 1, 240, 320) * (torch.rand(1, 1, 240, 320) < 0.07)
+    with torch.no_grad():
+        assert torch.allclose(model.depth(rgb, sparse), shipped.depth(rgb, sparse), rtol=1e-5, atol=1e-6)
+
