@@ -1,4 +1,5 @@
-"""`dfinenet eval`'s ATE and RPE equal the `evo` package's APE/RPE on the same files (1e-6 m).
+"""`dfinenet eval`'s ATE (rigid and with scale) and RPE equal the `evo` package's APE/RPE on
+the same files (1e-6 m). The RPE over 1 s is the same code with a longer step (a Rust test).
 
 The trajectory is a real run of the shipped model (`dfinenet run`) on a simulated sequence,
 scored against the sequence's groundtruth.txt by both tools.
@@ -36,8 +37,14 @@ def test_ate_and_rpe_match_evo(sim_sequence, tmp_path):
     ape = metrics.APE(metrics.PoseRelation.translation_part)
     ape.process_data((ref, aligned))
 
+    scaled = est.__class__(poses_se3=est.poses_se3, timestamps=est.timestamps)
+    scaled.align(ref, correct_scale=True)
+    ape_scaled = metrics.APE(metrics.PoseRelation.translation_part)
+    ape_scaled.process_data((ref, scaled))
+
     rmse = metrics.StatisticsType.rmse
     np.testing.assert_allclose(ours["ate_rmse_m"], ape.get_statistic(rmse), atol=1e-6)
+    np.testing.assert_allclose(ours["ate_scaled_rmse_m"], ape_scaled.get_statistic(rmse), atol=1e-6)
     np.testing.assert_allclose(ours["rpe_trans_rmse_m"], rpe_t.get_statistic(rmse), atol=1e-6)
     np.testing.assert_allclose(ours["rpe_rot_rmse_deg"], rpe_r.get_statistic(rmse), atol=1e-6)
     assert ape.get_statistic(rmse) > 0  # a real trajectory, not two identical files
