@@ -13,18 +13,21 @@
 //!   than its start on the finest level; then the start is kept. Either way a quality figure
 //!   (cost, inlier share, warped share, iterations) comes with it.
 //!
-//! Everything runs at the pose graph's input resolution and two halvings of it, on the grey
-//! of the images the pose graph already got. Every buffer is made once at engine build; a
+//! Everything runs at the depth graph's input resolution and three halvings of it, on the
+//! grey of the RGB the depth graph already got. Every buffer is made once at engine build; a
 //! frame allocates nothing.
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
-use crate::frame::{Intrinsics, SparseDepth};
+use crate::frame::{Intrinsics, RgbImage, SparseDepth};
 
-/// Pyramid levels: the pose input resolution and two halvings (160×120 → 80×60 → 40×30).
-pub const LEVELS: usize = 3;
-/// Gauss–Newton iterations per level, coarsest first.
-pub const ITERATIONS: [u32; LEVELS] = [10, 6, 4];
+/// Pyramid levels: the depth input resolution and three halvings (320×240 → … → 40×30). The
+/// finest level is twice the pose graph's input: at 160×120 the rotation came out 4× worse
+/// on a simulated hand-held room (0.117° against 0.029° per frame, 150 frames of a training
+/// sequence; TUM fr1_xyz and 7-Scenes unchanged within 0.005°).
+pub const LEVELS: usize = 4;
+/// Gauss–Newton iterations per level, finest first (the loop runs coarsest first).
+pub const ITERATIONS: [u32; LEVELS] = [4, 10, 6, 4];
 /// Huber threshold on the residual, in normalised intensity ((x/255 − 0.5)/0.5, so 2 units
 /// span black to white): about 10 grey levels.
 pub const HUBER: f32 = 0.08;
@@ -32,10 +35,11 @@ pub const HUBER: f32 = 0.08;
 /// the motion and are skipped.
 const MIN_GRADIENT: f32 = 0.01;
 /// Radius of the median over the previous frame's depth at the finest level, a row pass then
-/// a column pass (see `DirectAligner::prepare_depth`): 3 = 7 pixels of the pose input. Paper-
-/// protocol fr1_xyz, 300 frames, path scale: none 0.63, 5×5 0.95, 7 + 7 0.97, 11 + 11 1.01 —
-/// but the wider the median, the more it blurs depth edges and the rotation gets worse.
-const DEPTH_MEDIAN_RADIUS: usize = 3;
+/// a column pass (see `DirectAligner::prepare_depth`): 6 = 13 pixels at 320×240. Measured at
+/// 160×120 (paper-protocol fr1_xyz, 300 frames, path scale): none 0.63, 5×5 0.95, 7 + 7 0.97,
+/// 11 + 11 1.01 — but the wider the median, the more it blurs depth edges and the rotation
+/// gets worse; 13 + 13 at 320×240 spans what 7 + 7 did at 160×120 (0.97).
+const DEPTH_MEDIAN_RADIUS: usize = 6;
 /// Points closer than this (m) after the warp are not projected.
 const MIN_DEPTH_M: f32 = 0.05;
 /// The refined pose is kept only if at least this share of the reference pixels warps
@@ -137,15 +141,24 @@ pub struct DirectAligner {
     previous_depth: Vec<f32>,
     /// The row pass of the depth median (finest level).
     median_scratch: Vec<f32>,
+    /// The current frame's normalised CHW RGB at the finest level's size.
+    rgb: Vec<f32>,
     has_previous: bool,
 }
 
 impl DirectAligner {
-    /// Buffers for images of `width`×`height` (the pose graph's input) and its halvings.
+    /// Buffers for images of `width`×`height` (the depth graph's input) and its halvings.
     pub fn new(width: usize, height: usize) -> Self {
         let levels: Vec<Level> = (0..LEVELS).map(|l| Level::new((width >> l).max(1), (height >> l).max(1))).collect();
         let n = levels.first().map_or(0, |l| l.width * l.height);
-        Self { levels, current_depth: vec![0.0; n], previous_depth: vec![0.0; n], median_scratch: vec![0.0; n], has_previous: false }
+        Self {
+            levels,
+            current_depth: vec![0.0; n],
+            previous_depth: vec![0.0; n],
+            median_scratch: vec![0.0; n],
+            rgb: vec![0.0; 3 * n],
+            has_previous: false,
+        }
     }
 
     /// Forgets the previous frame.
@@ -156,6 +169,17 @@ impl DirectAligner {
     /// Whether a previous frame (image and depth) is held.
     pub fn has_previous(&self) -> bool {
         self.has_previous
+    }
+
+    /// The current frame's grey pyramid from its RGB image (any size: resampled as the
+    /// depth graph's input is, `preprocess::rgb_to_normalised_chw`).
+    pub fn set_current_rgb(&mut self, image: &RgbImage<'_>) {
+        let Some(first) = self.levels.first() else { return };
+        let (w, h) = (first.width, first.height);
+        let mut chw = std::mem::take(&mut self.rgb);
+        crate::preprocess::rgb_to_normalised_chw(image, w, h, &mut chw);
+        self.set_current_image(&chw);
+        self.rgb = chw;
     }
 
     /// The current frame's grey pyramid from its normalised CHW RGB at the finest level's size.

@@ -265,6 +265,7 @@ impl Engine {
         let (pw, ph) = pose_graph.metadata.pose_size;
         let pose_len = 3 * pw as usize * ph as usize;
         let metadata = depth_graph.metadata;
+        let (dw, dh) = metadata.depth_size;
         log::info!(
             "engine ready: depth {}x{}, pose {}x{}, input_scale {}, trained on: {}",
             metadata.depth_size.0,
@@ -281,7 +282,7 @@ impl Engine {
             pose_current: vec![0.0; pose_len],
             pose_previous: vec![0.0; pose_len],
             has_previous: false,
-            aligner: config.refine_pose.then(|| DirectAligner::new(pw as usize, ph as usize)),
+            aligner: config.refine_pose.then(|| DirectAligner::new(dw as usize, dh as usize)),
             last_motion: Isometry3::identity(),
             last_timestamp_us: None,
             trajectory: Trajectory::new(config.world_from_first),
@@ -547,9 +548,6 @@ impl Engine {
         if !pose_from_depth {
             preprocess::rgb_to_normalised_chw(&frame.rgb, pw, ph, &mut self.pose_current);
         }
-        if let Some(aligner) = self.aligner.as_mut() {
-            aligner.set_current_image(&self.pose_current);
-        }
         let (current, previous) = (&self.pose_current, &self.pose_previous);
         let filled = admission.use_previous.then(|| {
             self.pose.job_mut().and_then(|job| {
@@ -601,9 +599,13 @@ impl Engine {
         };
         let mut quality = AlignQuality::default();
         let mut prev_from_current = network;
+        if let Some(aligner) = self.aligner.as_mut() {
+            // here, beside the depth graph, not before it starts: its own resampling of the frame
+            aligner.set_current_rgb(&frame.rgb);
+        }
         if let (Some(aligner), true, Some(_)) = (self.aligner.as_mut(), admission.use_previous, pose) {
             if aligner.has_previous() {
-                let k = frame.intrinsics.scaled(frame.size(), self.metadata.pose_size);
+                let k = frame.intrinsics.scaled(frame.size(), self.metadata.depth_size);
                 (prev_from_current, quality) = aligner.align(&k, &network, &self.last_motion);
                 if !quality.refined {
                     admission.flags |= FrameFlags::POSE_NOT_REFINED;
