@@ -312,7 +312,10 @@ mod tests {
     fn rpe_over_one_second_needs_a_second_of_poses() {
         // 30 Hz: a second is 30 frames apart, so 31 poses give one pair and 30 none
         let halved = |poses: &[trajectory::Stamped]| -> Vec<trajectory::Stamped> {
-            poses.iter().map(|(t, p)| (*t, Isometry3::from_parts((p.translation.vector * 0.5).into(), p.rotation))).collect()
+            poses
+                .iter()
+                .map(|(t, p)| (*t, Isometry3::from_parts((p.translation.vector * 0.5).into(), p.rotation)))
+                .collect()
         };
         let long = moving(31, 31);
         let m = pose_metrics(&long, &halved(&long)).unwrap();

@@ -285,10 +285,13 @@ mod tests {
     #[test]
     fn a_scaled_copy_has_zero_ate_after_a_similarity_alignment_only() {
         let reference = path(60);
-        let moved = Isometry3::from_parts(Translation3::new(0.5, 2.0, -1.0), UnitQuaternion::from_euler_angles(0.2, 0.4, -0.9));
+        let moved =
+            Isometry3::from_parts(Translation3::new(0.5, 2.0, -1.0), UnitQuaternion::from_euler_angles(0.2, 0.4, -0.9));
         let scaled: Vec<Stamped> = reference
             .iter()
-            .map(|(t, p)| (*t, moved * Isometry3::from_parts(Translation3::from(p.translation.vector * 0.6), p.rotation)))
+            .map(|(t, p)| {
+                (*t, moved * Isometry3::from_parts(Translation3::from(p.translation.vector * 0.6), p.rotation))
+            })
             .collect();
         let pairs = associate(&reference, &scaled, 0.01);
         let (ate_sim, scale) = ate_scaled(&pairs).unwrap();
