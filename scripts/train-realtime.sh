@@ -9,9 +9,11 @@
 # 640×480 by the on-the-fly sensor mix and reduced to the model's 320×240 by the runtime's own
 # block-mean rule; and the real sequences of split "train" (Kinect depth as supervision and as
 # the source of the corrupted input), drawn for --real-share of the pairs. The real sequences of
-# split "validation" are never read here. Three stages: 1200 steps; 900 more from its weights
+# split "validation" are never read here. Four stages: 1200 steps; 900 more from its weights
 # with a fresh optimiser (--init); then, from stage 2's exported graphs (--init-onnx, BatchNorm
-# frozen), STAGE3_STEPS more with the fill-ratio loss. Resumable: run it again to continue.
+# frozen), STAGE3_STEPS more with the fill-ratio loss; then, from stage 3's graphs, STAGE4_STEPS
+# of configuration realtime-smooth (the smooth fill and the blend beside the pull-push fill;
+# the blend starts at 0, so it starts as stage 3). Resumable: run it again to continue.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
@@ -45,7 +47,12 @@ data=(--data "$work"/data640/* --real $(for n in $train_real; do echo "$real/$n"
 training_data="dfinenet sim: 12 indoor sequences at 640x480 (rooms seeds 100-105, corridors 106-111) + real: $train_real (40 % of pairs); sensor mix (paper, clean, random density/noise, lidar, tof, stereo, vio, outliers), RGB augmentation"
 [ -f "$work/stage2/depth.onnx" ] || "$python" -m dfinenet_train.export --checkpoint "$work/run2/last.pt" --out "$work/stage2" \
   --reference-sequence "$work/data640/room_handheld_100" --training-data "$training_data"
-"$python" -m dfinenet_train.train "${data[@]}" --out "$work/run3" --init-onnx "$work/stage2" --steps "${STAGE3_STEPS:-1000}" \
+"$python" -m dfinenet_train.train "${data[@]}" --out "$work/run3" --init-onnx "$work/stage2" --steps "${STAGE3_STEPS:-2500}" \
   --batch 8 --lr 1e-4 --threads 2 --resume
-"$python" -m dfinenet_train.export --checkpoint "$work/run3/last.pt" --out models/dfinenet-rt \
-  --reference-sequence "$work/data640/room_handheld_100" --training-data "$training_data"
+[ -f "$work/stage3/depth.onnx" ] || "$python" -m dfinenet_train.export --checkpoint "$work/run3/last.pt" --out "$work/stage3" \
+  --reference-sequence "$work/data640/room_handheld_100" --training-data "$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss"
+"$python" -m dfinenet_train.train "${data[@]}" --out "$work/run-smooth" --config realtime-smooth --init-onnx "$work/stage3" \
+  --steps "${STAGE4_STEPS:-2500}" --batch 8 --lr 1e-4 --threads 2 --resume
+"$python" -m dfinenet_train.export --checkpoint "$work/run-smooth/last.pt" --out models/dfinenet-rt \
+  --reference-sequence "$work/data640/room_handheld_100" \
+  --training-data "$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss; stage 4 (realtime-smooth: smooth fill + blend) from the stage-3 graphs"

@@ -115,14 +115,21 @@ impl ErrorStats {
     }
 }
 
-/// Absolute trajectory error: translation error after aligning the estimate to the
-/// reference with [`align_rigid`], metres. Needs 3 matched poses.
-pub fn ate(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, Isometry3<f64>), TrajectoryError> {
+/// The camera positions of the reference and of the estimate; an ATE needs 3 of them.
+type Positions = (Vec<Point3<f64>>, Vec<Point3<f64>>);
+fn positions(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<Positions, TrajectoryError> {
     if pairs.len() < 3 {
         return Err(TrajectoryError::TooFewMatches { found: pairs.len(), needed: 3, max_dt: f64::NAN });
     }
-    let reference: Vec<Point3<f64>> = pairs.iter().map(|(r, _)| Point3::from(r.translation.vector)).collect();
-    let estimate: Vec<Point3<f64>> = pairs.iter().map(|(_, e)| Point3::from(e.translation.vector)).collect();
+    let reference = pairs.iter().map(|(r, _)| Point3::from(r.translation.vector)).collect();
+    let estimate = pairs.iter().map(|(_, e)| Point3::from(e.translation.vector)).collect();
+    Ok((reference, estimate))
+}
+
+/// Absolute trajectory error: translation error after aligning the estimate to the
+/// reference with [`align_rigid`], metres. Needs 3 matched poses.
+pub fn ate(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, Isometry3<f64>), TrajectoryError> {
+    let (reference, estimate) = positions(pairs)?;
     let align = align_rigid(&estimate, &reference);
     let errors = reference.iter().zip(&estimate).map(|(r, e)| (r - align * e).norm()).collect();
     Ok((ErrorStats::of(errors), align))
@@ -132,11 +139,7 @@ pub fn ate(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, Is
 /// [`align_similarity`] (rotation, translation and scale), metres: the error of the
 /// trajectory's shape whatever its scale. Returns the scale too. Needs 3 matched poses.
 pub fn ate_scaled(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> Result<(ErrorStats, f64), TrajectoryError> {
-    if pairs.len() < 3 {
-        return Err(TrajectoryError::TooFewMatches { found: pairs.len(), needed: 3, max_dt: f64::NAN });
-    }
-    let reference: Vec<Point3<f64>> = pairs.iter().map(|(r, _)| Point3::from(r.translation.vector)).collect();
-    let estimate: Vec<Point3<f64>> = pairs.iter().map(|(_, e)| Point3::from(e.translation.vector)).collect();
+    let (reference, estimate) = positions(pairs)?;
     let (align, scale) = align_similarity(&estimate, &reference);
     let errors = reference
         .iter()

@@ -9,6 +9,7 @@ import json
 import numpy as np
 import onnx
 import onnxruntime as ort
+import pytest
 import torch
 
 from conftest import REPO
@@ -52,9 +53,11 @@ def _assert_constant_resize_scales(g):
     assert not [n for n in g.graph.node if n.op_type == "Shape"]
 
 
-def test_fresh_export_matches_pytorch_in_onnxruntime(sim_sequence, tmp_path):
+@pytest.mark.parametrize("config", ["realtime", "realtime-smooth"])
+def test_fresh_export_matches_pytorch_in_onnxruntime(sim_sequence, tmp_path, config):
     torch.manual_seed(1)
-    model = DFineNet("realtime")
+    model = DFineNet(config)
+    torch.nn.init.normal_(model.depth_net.head.pred.weight, 0.0, 0.01)  # every prediction map in play
     model.train()
     with torch.no_grad():  # non-trivial BatchNorm statistics, so folding is exercised
         for _ in range(3):

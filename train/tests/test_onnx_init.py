@@ -9,11 +9,15 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+import onnx
+
 from conftest import REPO
+from dfinenet_train.export import export
 from dfinenet_train.model import DFineNet
-from dfinenet_train.onnx_init import load_onnx_weights
+from dfinenet_train.onnx_init import _graph_config, load_onnx_weights
 
 SHIPPED = REPO / "models" / "dfinenet-rt"
+SHIPPED_CONFIG = _graph_config(onnx.load(str(SHIPPED / "depth.onnx")))
 
 
 def _reference():
@@ -31,7 +35,7 @@ def _reference():
 @pytest.mark.parametrize("mode", ["eval", "train_frozen_batchnorm"])
 def test_model_from_shipped_onnx_reproduces_the_reference(mode):
     m, frames = _reference()
-    model = DFineNet("realtime")
+    model = DFineNet(SHIPPED_CONFIG)
     summary = load_onnx_weights(model, SHIPPED)
     assert "depth.onnx" in summary and "pose.onnx" in summary
     if mode == "eval":
@@ -56,29 +60,45 @@ def test_a_graph_of_another_shape_is_refused(tmp_path):
         load_onnx_weights(model, SHIPPED)
 
 
-def test_the_lean_configuration_starts_from_the_shipped_graphs_without_ref0():
+@pytest.fixture(scope="module")
+def realtime_graphs(tmp_path_factory):
+    """Graphs of configuration ``realtime`` (random weights, BatchNorm statistics moved off the
+    identity) and a ``realtime`` model initialised from them."""
+    torch.manual_seed(11)
+    source = DFineNet("realtime")
+    torch.nn.init.normal_(source.depth_net.head.pred.weight, 0.0, 0.01)  # not the zero start
+    source.train()
+    with torch.no_grad():
+        for _ in range(2):
+            source.depth_net(torch.randn(1, 3, 240, 320), torch.rand(1, 1, 240, 320))
+    folder = tmp_path_factory.mktemp("realtime")
+    export(source, folder, "test", revision="test")
+    model = DFineNet("realtime")
+    load_onnx_weights(model, folder)
+    return folder, model
+
+
+def test_the_lean_configuration_starts_from_realtime_graphs_without_ref0(realtime_graphs):
+    folder, realtime = realtime_graphs
     model = DFineNet("realtime-lean")
-    summary = load_onnx_weights(model, SHIPPED)
+    summary = load_onnx_weights(model, folder)
     # the depth graph's ref0 is left out and every convolution of the lean depth net came
     # from the graph: nothing of it is fresh
     assert "depth.onnx: 13 convolutions (graph of config 'realtime'; left out: ref0.0; extended: none; fresh: none)" in summary, summary
-    shipped = DFineNet("realtime")
-    load_onnx_weights(shipped, SHIPPED)
-    assert torch.equal(model.depth_net.enc1[0].weight, shipped.depth_net.enc1[0].weight)
+    assert torch.equal(model.depth_net.enc1[0].weight, realtime.depth_net.enc1[0].weight)
     assert isinstance(model.depth_net.ref0, torch.nn.Identity)
 
 
-def test_the_smooth_configuration_extends_the_shipped_prediction_layer():
+def test_the_smooth_configuration_extends_the_prediction_layer_of_realtime_graphs(realtime_graphs):
+    folder, realtime = realtime_graphs
     model = DFineNet("realtime-smooth")
-    summary = load_onnx_weights(model, SHIPPED)
+    summary = load_onnx_weights(model, folder)
     assert "depth.onnx: 13 convolutions (graph of config 'realtime'; left out: none; extended: head.pred; fresh: none)" in summary, summary
-    shipped = DFineNet("realtime")
-    load_onnx_weights(shipped, SHIPPED)
-    mine, theirs = model.depth_net.head.pred, shipped.depth_net.head.pred
+    mine, theirs = model.depth_net.head.pred, realtime.depth_net.head.pred
     assert torch.equal(mine.weight[:8], theirs.weight) and torch.equal(mine.bias[:8], theirs.bias)
-    assert not mine.weight[8:].any() and not mine.bias[8:].any()  # β starts at 0: the shipped net
-    model.eval(), shipped.eval()
+    assert not mine.weight[8:].any() and not mine.bias[8:].any()  # β starts at 0: the realtime net
+    model.eval(), realtime.eval()
     rgb, sparse = torch.rand(1, 3, 240, 320), torch.rand(1, 1, 240, 320) * (torch.rand(1, 1, 240, 320) < 0.07)
     with torch.no_grad():
-        assert torch.allclose(model.depth(rgb, sparse), shipped.depth(rgb, sparse), rtol=1e-5, atol=1e-6)
+        assert torch.allclose(model.depth(rgb, sparse), realtime.depth(rgb, sparse), rtol=1e-5, atol=1e-6)
 
