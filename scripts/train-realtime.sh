@@ -52,7 +52,7 @@ training_data="dfinenet sim: 12 indoor sequences at 640x480 (rooms seeds 100-105
 [ -f "$work/stage3/depth.onnx" ] || "$python" -m dfinenet_train.export --checkpoint "$work/run3/last.pt" --out "$work/stage3" \
   --reference-sequence "$work/data640/room_handheld_100" --training-data "$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss"
 "$python" -m dfinenet_train.train "${data[@]}" --out "$work/run-smooth" --config realtime-smooth --init-onnx "$work/stage3" \
-  --steps "${STAGE4_STEPS:-2500}" --batch 8 --lr 1e-4 --threads 2 --resume
+  --steps "${STAGE4_STEPS:-700}" --batch 8 --lr 1e-4 --threads 2 --resume
 "$python" -m dfinenet_train.export --checkpoint "$work/run-smooth/last.pt" --out models/dfinenet-rt \
   --reference-sequence "$work/data640/room_handheld_100" \
   --training-data "$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss; stage 4 (realtime-smooth: smooth fill + blend) from the stage-3 graphs"
