@@ -34,12 +34,11 @@ pub const HUBER: f32 = 0.08;
 /// Reference pixels with a smaller intensity gradient (per pixel) carry no information on
 /// the motion and are skipped.
 const MIN_GRADIENT: f32 = 0.01;
-/// Radius of the median over the previous frame's depth at the finest level, a row pass then
-/// a column pass (see `DirectAligner::prepare_depth`): 6 = 13 pixels at 320×240. Measured at
-/// 160×120 (paper-protocol fr1_xyz, 300 frames, path scale): none 0.63, 5×5 0.95, 7 + 7 0.97,
-/// 11 + 11 1.01 — but the wider the median, the more it blurs depth edges and the rotation
-/// gets worse; 13 + 13 at 320×240 spans what 7 + 7 did at 160×120 (0.97).
-const DEPTH_MEDIAN_RADIUS: usize = 6;
+/// Radius of the median over the previous frame's depth at the second level (160×120), a row
+/// pass then a column pass (see `DirectAligner::prepare_depth`): 3 = 7 pixels. Paper-protocol
+/// fr1_xyz, 300 frames, path scale: none 0.63, 5×5 0.95, 7 + 7 0.97, 11 + 11 1.01 — but the
+/// wider the median, the more it blurs depth edges and the rotation gets worse.
+const DEPTH_MEDIAN_RADIUS: usize = 3;
 /// Points closer than this (m) after the warp are not projected.
 const MIN_DEPTH_M: f32 = 0.05;
 /// The refined pose is kept only if at least this share of the reference pixels warps
@@ -139,7 +138,7 @@ pub struct DirectAligner {
     /// previous one as the engine gave it.
     current_depth: Vec<f32>,
     previous_depth: Vec<f32>,
-    /// The row pass of the depth median (finest level).
+    /// The row pass of the depth median.
     median_scratch: Vec<f32>,
     /// The current frame's normalised CHW RGB at the finest level's size.
     rgb: Vec<f32>,
@@ -213,11 +212,24 @@ impl DirectAligner {
     /// Coarser levels take the mean of the valid depths under each pixel: the engine's own
     /// sparse-depth reduction, so a missing depth is never averaged in as a zero.
     fn prepare_depth(&mut self) {
-        let Some(first) = self.levels.first_mut() else { return };
-        let (w, h) = (first.width, first.height);
-        median_1d(&self.previous_depth, &mut self.median_scratch, w, h, 1, w);
-        median_1d(&self.median_scratch, &mut first.depth, h, w, w, 1);
-        for l in 1..self.levels.len() {
+        let [first, second, ..] = self.levels.as_mut_slice() else { return };
+        // the median at the second level (a quarter of the pixels: at the finest one it cost
+        // more than the depth graph), then back up to the finest by nearest neighbour
+        let plane = SparseDepth::packed_f32(&self.previous_depth, first.width as u32, first.height as u32);
+        let (w, h) = (second.width, second.height);
+        let scratch = self.median_scratch.get_mut(..w * h).unwrap_or(&mut []);
+        crate::preprocess::sparse_depth_to_input(&plane, w, h, 1.0, &mut second.depth);
+        median_1d(&second.depth, scratch, w, h, 1, w);
+        median_1d(scratch, &mut second.depth, h, w, w, 1);
+        for (y, row) in first.depth.chunks_exact_mut(first.width).enumerate() {
+            let raw = self.previous_depth.get(y * first.width..).unwrap_or(&[]);
+            let coarse = second.depth.get((y / 2).min(h.saturating_sub(1)) * w..).unwrap_or(&[]);
+            for (x, (out, z)) in row.iter_mut().zip(raw).enumerate() {
+                let m = coarse.get((x / 2).min(w.saturating_sub(1))).copied().unwrap_or(0.0);
+                *out = if z.is_finite() && *z > 0.0 { m } else { 0.0 };
+            }
+        }
+        for l in 2..self.levels.len() {
             let (finer, coarser) = self.levels.split_at_mut(l);
             let (Some(f), Some(c)) = (finer.last(), coarser.first_mut()) else { continue };
             let plane = SparseDepth::packed_f32(&f.depth, f.width as u32, f.height as u32);
@@ -351,9 +363,17 @@ fn median_1d(src: &[f32], dst: &mut [f32], len: usize, count: usize, step: usize
                     n += 1;
                 }
             }
+            // insertion sort: a few comparisons for at most 2r + 1 values, where a general
+            // selection spent a third of the frame's CPU time
             let valid = window.get_mut(..n).unwrap_or(&mut []);
-            let (_, m, _) = valid.select_nth_unstable_by(n / 2, f32::total_cmp);
-            *out = *m;
+            for i in 1..valid.len() {
+                let mut j = i;
+                while j > 0 && valid.get(j - 1) > valid.get(j) {
+                    valid.swap(j - 1, j);
+                    j -= 1;
+                }
+            }
+            *out = valid.get(n / 2).copied().unwrap_or(0.0);
         }
     }
 }
