@@ -94,7 +94,7 @@ struct Level {
     current: Vec<f32>,
     previous: Vec<f32>,
     /// Depth of the reference pixels (m, 0 = none): the previous frame's depth, median-filtered
-    /// at the finest level, valid means of that below.
+    /// at the second level and taken back up to the finest, valid means of it below.
     depth: Vec<f32>,
     /// Reference pixels: point in the previous camera (m), intensity, Jacobian row.
     points: Vec<[f32; 3]>,
@@ -206,11 +206,12 @@ impl DirectAligner {
     }
 
     /// The reference depth of every level from the previous frame's depth: a median at the
-    /// finest level, because a depth net fed noisy samples leaves outliers in its depth, and
+    /// second level, because a depth net fed noisy samples leaves outliers in its depth, and
     /// an outlier too near has a large inverse depth, so its Jacobian dominates the normal
     /// equations and biases the translation short (docs/design.md §3, "Pose refinement").
-    /// Coarser levels take the mean of the valid depths under each pixel: the engine's own
-    /// sparse-depth reduction, so a missing depth is never averaged in as a zero.
+    /// The second level takes the mean of the valid depths under each pixel before the median
+    /// (the engine's own sparse-depth reduction, so a missing depth is never averaged in as a
+    /// zero), the finest level the median of its 2×2 block, the coarser ones valid means again.
     fn prepare_depth(&mut self) {
         let [first, second, ..] = self.levels.as_mut_slice() else { return };
         // the median at the second level (a quarter of the pixels: at the finest one it cost
