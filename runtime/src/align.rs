@@ -28,6 +28,13 @@ use crate::frame::{Intrinsics, RgbImage, SparseDepth};
 pub const LEVELS: usize = 4;
 /// Gauss–Newton iterations per level, finest first (the loop runs coarsest first).
 pub const ITERATIONS: [u32; LEVELS] = [4, 10, 6, 4];
+/// The finest level takes every other pixel as a reference pixel, in a checkerboard, and
+/// still warps them into its full image (its depth is the second level's median anyway): half
+/// the finest level's cost. Measured on training sequences (100 frames each, simulated
+/// hand-held rooms and corridor): within 0.1 mm and 0.001° per frame of all pixels; one pixel
+/// per 2×2 block (a regular grid) instead was up to 2.4× worse in rotation (corridor 0.007° →
+/// 0.017°) and 2.3× in translation on the simulated test room.
+const FINEST_CHECKERBOARD: bool = true;
 /// Huber threshold on the residual, in normalised intensity ((x/255 − 0.5)/0.5, so 2 units
 /// span black to white): about 10 grey levels.
 pub const HUBER: f32 = 0.08;
@@ -262,7 +269,7 @@ impl DirectAligner {
         }
         self.prepare_depth();
         for (l, level) in self.levels.iter_mut().enumerate() {
-            prepare_reference(level, &level_intrinsics(k, l));
+            prepare_reference(level, &level_intrinsics(k, l), l == 0 && FINEST_CHECKERBOARD);
         }
         let candidates = [
             (AlignStart::Network, *network),
@@ -379,14 +386,15 @@ fn median_1d(src: &[f32], dst: &mut [f32], len: usize, count: usize, step: usize
     }
 }
 
-/// Reference points, intensities and Jacobians of the previous image at one level.
-fn prepare_reference(level: &mut Level, k: &[f32; 4]) {
+/// Reference points, intensities and Jacobians of the previous image at one level, from
+/// every pixel or, with `checkerboard`, from those with x + y even.
+fn prepare_reference(level: &mut Level, k: &[f32; 4], checkerboard: bool) {
     let [fx, fy, cx, cy] = *k;
     let (w, h) = (level.width, level.height);
     let mut used = 0;
     let mut slots = level.points.iter_mut().zip(level.intensity.iter_mut()).zip(level.jacobian.iter_mut());
     for y in 1..h.saturating_sub(1) {
-        for x in 1..w.saturating_sub(1) {
+        for x in (1..w.saturating_sub(1)).filter(|x| !checkerboard || (x + y) % 2 == 0) {
             let at = |dx: isize, dy: isize| -> f32 {
                 let i = (y as isize + dy) as usize * w + (x as isize + dx) as usize;
                 level.previous.get(i).copied().unwrap_or(0.0)
@@ -428,6 +436,49 @@ fn bilinear(img: &[f32], w: usize, h: usize, u: f32, v: f32) -> Option<f32> {
     Some((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy)
 }
 
+/// Reference pixels summed in f32 before their sum joins the f64 totals: short f32 sums
+/// keep the precision the step needs, and the per-pixel update stays in vector registers
+/// (the f64 rank-1 update of a `Matrix6` per pixel was most of the refinement's time).
+const CHUNK: usize = 256;
+
+/// JᵀWJ (lower triangle, row by row) and JᵀWr of a run of pixels, in f32.
+#[derive(Default)]
+struct ChunkSums {
+    h: [f32; 21],
+    g: [f32; 6],
+    count: usize,
+}
+
+impl ChunkSums {
+    #[inline(always)]
+    fn add(&mut self, jac: &[f32; 6], weight: f32, res: f32) {
+        let wj = jac.map(|v| v * weight);
+        let mut k = 0;
+        for (a, wa) in wj.iter().enumerate() {
+            for jb in &jac[..=a] {
+                self.h[k] += wa * jb;
+                k += 1;
+            }
+        }
+        for (g, wa) in self.g.iter_mut().zip(&wj) {
+            *g += wa * res;
+        }
+        self.count += 1;
+    }
+
+    fn flush_into(&mut self, out: &mut Normal) {
+        let mut k = 0;
+        for a in 0..6 {
+            for b in 0..=a {
+                out.h[(a, b)] += f64::from(self.h[k]);
+                k += 1;
+            }
+            out.g[a] += f64::from(self.g[a]);
+        }
+        *self = Self::default();
+    }
+}
+
 /// Warps every reference pixel with `cur_from_prev`; sums the Huber cost and, when
 /// `normal`, the weighted normal equations.
 fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, normal: bool) -> Normal {
@@ -435,6 +486,7 @@ fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, norma
     let m = cur_from_prev.rotation.to_rotation_matrix().matrix().map(|v| v as f32);
     let t = cur_from_prev.translation.vector.map(|v| v as f32);
     let mut out = Normal::default();
+    let mut chunk = ChunkSums::default();
     let refs = level.points.iter().zip(&level.intensity).zip(&level.jacobian).take(level.used);
     for ((p, i_prev), jac) in refs {
         let x = m.m11 * p[0] + m.m12 * p[1] + m.m13 * p[2] + t.x;
@@ -458,13 +510,14 @@ fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, norma
             HUBER / abs
         };
         if normal {
-            let j = Vector6::from_iterator(jac.iter().map(|v| f64::from(*v)));
-            let wr = f64::from(weight);
-            out.h.syger(wr, &j, &j, 1.0);
-            out.g.axpy(wr * f64::from(res), &j, 1.0);
+            chunk.add(jac, weight, res);
+            if chunk.count == CHUNK {
+                chunk.flush_into(&mut out);
+            }
         }
     }
     if normal {
+        chunk.flush_into(&mut out);
         out.h.fill_upper_triangle_with_lower_triangle();
     }
     out
