@@ -9,11 +9,13 @@
 # 640×480 by the on-the-fly sensor mix and reduced to the model's 320×240 by the runtime's own
 # block-mean rule; and the real sequences of split "train" (Kinect depth as supervision and as
 # the source of the corrupted input), drawn for --real-share of the pairs. The real sequences of
-# split "validation" are never read here. Four stages: 1200 steps; 900 more from its weights
+# split "validation" are never read here. Five stages: 1200 steps; 900 more from its weights
 # with a fresh optimiser (--init); then, from stage 2's exported graphs (--init-onnx, BatchNorm
 # frozen), STAGE3_STEPS more with the fill-ratio loss; then, from stage 3's graphs, STAGE4_STEPS
 # of configuration realtime-smooth (the smooth fill and the blend beside the pull-push fill;
-# the blend starts at 0, so it starts as stage 3). Resumable: run it again to continue.
+# the blend starts at 0, so it starts as stage 3); then, from stage 4's graphs, STAGE5_STEPS of
+# configuration realtime-gain (stage 4 followed by the sample gain, which has no weights: it
+# starts as stage 4 with the gain applied). Resumable: run it again to continue.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
@@ -53,6 +55,11 @@ training_data="dfinenet sim: 12 indoor sequences at 640x480 (rooms seeds 100-105
   --reference-sequence "$work/data640/room_handheld_100" --training-data "$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss"
 "$python" -m dfinenet_train.train "${data[@]}" --out "$work/run-smooth" --config realtime-smooth --init-onnx "$work/stage3" \
   --steps "${STAGE4_STEPS:-700}" --batch 8 --lr 1e-4 --threads 2 --resume
-"$python" -m dfinenet_train.export --checkpoint "$work/run-smooth/last.pt" --out models/dfinenet-rt \
+stage4_data="$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss; stage 4 (realtime-smooth: smooth fill + blend) from the stage-3 graphs"
+[ -f "$work/stage4/depth.onnx" ] || "$python" -m dfinenet_train.export --checkpoint "$work/run-smooth/last.pt" --out "$work/stage4" \
+  --reference-sequence "$work/data640/room_handheld_100" --training-data "$stage4_data"
+"$python" -m dfinenet_train.train "${data[@]}" --out "$work/run-gain" --config realtime-gain --init-onnx "$work/stage4" \
+  --steps "${STAGE5_STEPS:-500}" --batch 8 --lr 1e-4 --threads 2 --resume
+"$python" -m dfinenet_train.export --checkpoint "$work/run-gain/last.pt" --out models/dfinenet-rt \
   --reference-sequence "$work/data640/room_handheld_100" \
-  --training-data "$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss; stage 4 (realtime-smooth: smooth fill + blend) from the stage-3 graphs"
+  --training-data "$stage4_data; stage 5 (realtime-gain: the sample gain after the net) from the stage-4 graphs"

@@ -18,6 +18,16 @@ neighbourhood, so under noisy input (σ = 0.5·D) it is as noisy as its samples:
 other way round (51 against 85 mm). The net chooses between the two per pixel. At quarter
 resolution, because tract's AvgPool is slow at full resolution: a 15-pixel separable window
 at 320×240 cost 0.9 ms per pass, four passes.
+
+The sample gain (``sample_gain``) comes after the net: where the input is accurate, the
+net's depth is corrected towards its samples by the mean relative residual sample/depth − 1
+of the samples in a 5×5 window, as a gain. Whether the input is accurate is read from the
+samples themselves: how far each sample's residual lies from its window's mean, averaged over
+the image, is below 0.01 for clean 7 %, LiDAR, ToF and stereo input (real and simulated), 0.02
+with 5 % noise, 0.045 with 10 % and 0.35 under the paper protocol (σ = 0.5·D); the correction
+is applied in full below 0.025, not at all above 0.05, in proportion between. With noisy
+samples a local mean of residuals is noise, not a correction (measured: applied in full it
+tripled the paper protocol's RMSE).
 """
 
 from __future__ import annotations
@@ -44,6 +54,31 @@ def smooth_fill(sparse: torch.Tensor, fill: torch.Tensor, block: int = SMOOTH_BL
     mean = F.interpolate(total / count.clamp(min=_EPS), scale_factor=float(block), mode="nearest")
     count = F.interpolate(count, scale_factor=float(block), mode="nearest")
     return torch.where(count > 0, mean, fill)
+
+
+GAIN_WINDOW = 5
+GAIN_FULL_BELOW, GAIN_NONE_ABOVE = 0.025, 0.05  # mean scatter of the samples' residuals
+GAIN_LIMITS = (-0.5, 1.0)  # the correction never halves or more than doubles a pixel's depth
+
+
+def sample_gain(depth: torch.Tensor, sparse: torch.Tensor, window: int = GAIN_WINDOW) -> torch.Tensor:
+    """`depth` [B,1,H,W] (> 0) times 1 + g·R: R the mean of sample/depth − 1 over the samples
+    of `sparse` (≤ 0 = missing, same unit) in the window×window around each pixel (0 where
+    none), g ∈ [0, 1] per image from how far the samples' residuals scatter around R."""
+    valid = (sparse > 0).to(depth.dtype)
+    residual = valid * (sparse / depth - 1.0)
+    # one 2-channel box filter; where the window has no sample both sums are 0 and so is R.
+    # As two depthwise convolutions of ones, not AvgPool: in tract a 5×5 AvgPool of these
+    # two 240×320 maps took 2.7 ms, the separable depthwise pair 0.13 ms
+    x = torch.cat([residual, valid], 1)
+    row, col = torch.ones(2, 1, 1, window, dtype=x.dtype), torch.ones(2, 1, window, 1, dtype=x.dtype)
+    sums = F.conv2d(F.conv2d(x, row, padding=(0, window // 2), groups=2), col, padding=(window // 2, 0), groups=2)
+    local = (sums[:, 0:1] / sums[:, 1:2].clamp(min=_EPS)).clamp(*GAIN_LIMITS)
+    # the scatter, not the residual itself: a net that is off by 10 % everywhere has residuals
+    # of 0.1 from accurate samples, which still agree with each other
+    scatter = (valid * (residual - local).abs()).sum((1, 2, 3), keepdim=True) / valid.sum((1, 2, 3), keepdim=True).clamp(min=1.0)
+    g = ((GAIN_NONE_ABOVE - scatter) / (GAIN_NONE_ABOVE - GAIN_FULL_BELOW)).clamp(0.0, 1.0)
+    return depth * (1.0 + g * local)
 
 
 def pull_push(sparse: torch.Tensor, levels: int = DEFAULT_LEVELS) -> torch.Tensor:

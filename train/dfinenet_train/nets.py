@@ -31,6 +31,11 @@ samples, noisy samples to distrust).
   every noisy sample on to its neighbourhood; the mean does not. β = 0 at initialisation, so
   the zero-prediction net is still the pull-push fill, and it fine-tunes from ``realtime``
   (its prediction layer's first two maps copied, β fresh).
+- ``realtime-gain``: ``realtime-smooth`` followed by the sample gain (``fill.sample_gain``):
+  where the image's samples agree with the net's depth to a few per cent (accurate input),
+  the depth is corrected by the mean relative residual of the samples around each pixel; under
+  noisy input it is left as it is. No weights of its own: it loads a ``realtime-smooth``
+  graph as it is.
 - ``paper``: Ma et al.'s depth completion net (separate RGB and sparse first convolutions,
   ResNet-34 encoder without stem downsampling, transposed-convolution decoder with skips)
   ending in the same pass-through prediction, and SfMLearner's PoseExpNet. No pretrained
@@ -43,7 +48,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .fill import pull_push, smooth_fill
+from .fill import pull_push, sample_gain, smooth_fill
 
 DEPTH_FLOOR_M = 0.05
 MAX_LOG_CORRECTION = 4.0  # fill·e^±4: a factor 55 either way, and never inf
@@ -129,7 +134,7 @@ def up_to(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
 
 
 class RealtimeDepthNet(nn.Module):
-    def __init__(self, input_scale: float, width: float = 1.0, half_res_refine: bool = True, smooth_fill: bool = False):
+    def __init__(self, input_scale: float, width: float = 1.0, half_res_refine: bool = True, smooth_fill: bool = False, gain: bool = False):
         super().__init__()
         self.sparse_input = SparseInput(input_scale)
         c = [max(8, int(round(v * width))) for v in (16, 24, 32, 48, 64)]
@@ -147,6 +152,7 @@ class RealtimeDepthNet(nn.Module):
         self.ref0 = conv_bn_relu(c0, c0) if half_res_refine else nn.Identity()
         self.head = PassThrough(c0, up=2, blend=smooth_fill)
         self.use_smooth_fill = smooth_fill
+        self.use_sample_gain = gain
 
     def forward(self, rgb: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
         sample_m, fill_m, stem_in = self.sparse_input(sparse)
@@ -158,7 +164,8 @@ class RealtimeDepthNet(nn.Module):
         d2 = self.ref2(F.relu(up_to(self.lat3(e3), e2) + e2))
         d1 = self.ref1(F.relu(up_to(self.lat2(d2), e1) + e1))
         d0 = self.ref0(F.relu(up_to(self.lat1(d1), x) + x))
-        return self.head(d0, sample_m, fill_m, smooth_m)
+        depth = self.head(d0, sample_m, fill_m, smooth_m)
+        return sample_gain(depth, sample_m).clamp(min=DEPTH_FLOOR_M) if self.use_sample_gain else depth
 
 
 class MaskDecoder(nn.Module):
@@ -321,6 +328,8 @@ def build(config: str, input_scale: float, with_mask: bool = True) -> tuple[nn.M
         return RealtimeDepthNet(input_scale, half_res_refine=False), RealtimePoseNet(with_mask=with_mask)
     if config == "realtime-smooth":
         return RealtimeDepthNet(input_scale, smooth_fill=True), RealtimePoseNet(with_mask=with_mask)
+    if config == "realtime-gain":
+        return RealtimeDepthNet(input_scale, smooth_fill=True, gain=True), RealtimePoseNet(with_mask=with_mask)
     if config == "paper":
         return PaperDepthNet(input_scale), PoseExpNet(with_mask=with_mask)
     raise ValueError(f"unknown config '{config}' (expected one of {', '.join(RESOLUTIONS)})")
@@ -331,5 +340,6 @@ RESOLUTIONS = {
     "realtime": ((240, 320), (120, 160)),
     "realtime-lean": ((240, 320), (120, 160)),
     "realtime-smooth": ((240, 320), (120, 160)),
+    "realtime-gain": ((240, 320), (120, 160)),
     "paper": ((480, 640), (240, 320)),
 }

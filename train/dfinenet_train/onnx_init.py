@@ -25,6 +25,7 @@ convolution of the graph must match one of the model's.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import onnx
@@ -35,7 +36,7 @@ from onnx import numpy_helper
 from .model import DFineNet
 
 # configuration → the configurations whose exported graphs it may start from (nets.py)
-FINE_TUNES_FROM = {"realtime-lean": {"realtime"}, "realtime-smooth": {"realtime"}}
+FINE_TUNES_FROM = {"realtime-lean": {"realtime"}, "realtime-smooth": {"realtime"}, "realtime-gain": {"realtime-smooth"}}
 
 # graph → the submodule of DFineNet its node names are relative to, and their prefix
 GRAPHS = (("depth.onnx", "depth_net", "/net/"), ("pose.onnx", "pose_net", "/"))
@@ -56,6 +57,8 @@ def _conv_modules(graph: onnx.GraphProto, prefix: str) -> list[tuple[str, list[s
     for node in graph.node:
         if node.op_type != "Conv":
             continue
+        if re.fullmatch(r"Conv(_\d+)?", node.name[len(prefix) :]):
+            continue  # a functional convolution of fixed weights (the sample gain's box filter)
         if not node.name.startswith(prefix) or not node.name.endswith("/Conv"):
             raise ValueError(f"Conv node '{node.name}' is not named after a module")
         out.append((_module_path(node.name[len(prefix) : -len("/Conv")]), list(node.input[1:])))

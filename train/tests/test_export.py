@@ -53,7 +53,7 @@ def _assert_constant_resize_scales(g):
     assert not [n for n in g.graph.node if n.op_type == "Shape"]
 
 
-@pytest.mark.parametrize("config", ["realtime", "realtime-smooth"])
+@pytest.mark.parametrize("config", ["realtime", "realtime-gain"])  # realtime-gain has realtime-smooth's layers
 def test_fresh_export_matches_pytorch_in_onnxruntime(sim_sequence, tmp_path, config):
     torch.manual_seed(1)
     model = DFineNet(config)

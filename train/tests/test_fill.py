@@ -7,7 +7,7 @@ import torch
 
 from dfinenet_train import sensors
 from dfinenet_train.data import resize_depth
-from dfinenet_train.fill import pull_push, smooth_fill
+from dfinenet_train.fill import GAIN_LIMITS, pull_push, sample_gain, smooth_fill
 from dfinenet_train.model import DFineNet
 
 
@@ -49,7 +49,7 @@ def test_pull_push_of_a_constant_is_that_constant_and_of_nothing_is_zero():
 
 def test_a_net_with_zero_correction_outputs_the_fill_exactly():
     torch.manual_seed(3)
-    for config in ("realtime", "realtime-smooth", "paper"):
+    for config in ("realtime", "realtime-smooth", "realtime-gain", "paper"):
         model = DFineNet(config)
         model.train()
         with torch.no_grad():  # BatchNorm statistics away from the identity
@@ -103,6 +103,36 @@ def test_the_blend_moves_the_base_to_the_smooth_fill():
     has = sparse > 0
     assert torch.allclose(depth[~has], smooth[~has], rtol=1e-5)
     assert torch.allclose(depth[has], 0.5 * (sparse[has] + smooth[has]), rtol=1e-5)
+
+
+def test_the_sample_gain_brings_a_wrong_depth_to_accurate_samples():
+    dense, sparse = _sparse(seed=7)
+    out = sample_gain(0.9 * dense, sparse)  # a net 10 % short everywhere, accurate samples
+    covered = torch.nn.functional.max_pool2d((sparse > 0).float(), 5, 1, 2) > 0
+    assert float(covered.float().mean()) > 0.8
+    assert torch.allclose(out[covered], dense[covered], rtol=1e-5)
+    assert torch.equal(out[~covered], 0.9 * dense[~covered])  # no sample in the window: as it was
+
+
+def test_the_sample_gain_leaves_depth_alone_under_noisy_input_and_without_samples():
+    dense, _ = _sparse()
+    rng = np.random.default_rng(8)
+    noisy = torch.from_numpy(sensors.paper(dense[0, 0].numpy(), rng))[None, None]  # σ = 0.5·D
+    depth = 0.9 * dense
+    assert torch.equal(sample_gain(depth, noisy), depth)
+    nothing = sample_gain(depth, torch.zeros_like(depth))
+    assert torch.equal(nothing, depth) and bool(torch.isfinite(nothing).all())
+
+
+def test_the_sample_gain_is_bounded_and_differentiable():
+    dense, sparse = _sparse(seed=9)
+    far = torch.where(sparse > 0, 10.0 * dense, sparse)  # samples 10× the depth, all agreeing
+    depth = dense.clone().requires_grad_(True)
+    out = sample_gain(depth, far)
+    low, high = GAIN_LIMITS
+    assert bool((out >= (1 + low) * dense - 1e-6).all()) and bool((out <= (1 + high) * dense + 1e-6).all())
+    out.sum().backward()
+    assert bool(torch.isfinite(depth.grad).all())
 
 
 def test_block_mean_reduction_is_unbiased_and_keeps_missing_missing():
