@@ -17,6 +17,8 @@ def graph_flops(path: str) -> float:
         dims = [d.dim_value for d in v.type.tensor_type.shape.dim]
         shapes[v.name] = dims
     inits = {i.name: list(i.dims) for i in m.graph.initializer}
+    # weights the exporter wrote as Constant nodes (fixed filters: the sample gain's box)
+    inits.update({n.output[0]: list(a.t.dims) for n in m.graph.node if n.op_type == "Constant" for a in n.attribute if a.name == "value"})
     total = 0.0
     for n in m.graph.node:
         if n.op_type == "Conv":
