@@ -32,9 +32,9 @@ samples, noisy samples to distrust).
   the zero-prediction net is still the pull-push fill, and it fine-tunes from ``realtime``
   (its prediction layer's first two maps copied, β fresh).
 - ``realtime-gain``: ``realtime-smooth`` followed by the sample gain (``fill.sample_gain``):
-  where the image's samples agree with the net's depth to a few per cent (accurate input),
-  the depth is corrected by the mean relative residual of the samples around each pixel; under
-  noisy input it is left as it is. No weights of its own: it loads a ``realtime-smooth``
+  where the image's samples agree with each other (their residuals against the net's depth
+  scatter by a few per cent at most: accurate input), the depth is corrected by the mean
+  relative residual of the samples around each pixel; under noisy input it is left as it is. No weights of its own: it loads a ``realtime-smooth``
   graph as it is.
 - ``paper``: Ma et al.'s depth completion net (separate RGB and sparse first convolutions,
   ResNet-34 encoder without stem downsampling, transposed-convolution decoder with skips)
