@@ -453,11 +453,11 @@ impl ChunkSums {
     #[inline(always)]
     fn add(&mut self, jac: &[f32; 6], weight: f32, res: f32) {
         let wj = jac.map(|v| v * weight);
-        let mut k = 0;
+        let mut h = self.h.iter_mut();
         for (a, wa) in wj.iter().enumerate() {
-            for jb in &jac[..=a] {
-                self.h[k] += wa * jb;
-                k += 1;
+            // the bounded iterator first: zip stops on it without taking a slot of the next row
+            for (jb, slot) in jac.iter().take(a + 1).zip(h.by_ref()) {
+                *slot += wa * jb;
             }
         }
         for (g, wa) in self.g.iter_mut().zip(&wj) {
@@ -467,13 +467,16 @@ impl ChunkSums {
     }
 
     fn flush_into(&mut self, out: &mut Normal) {
-        let mut k = 0;
+        let mut h = self.h.iter();
         for a in 0..6 {
             for b in 0..=a {
-                out.h[(a, b)] += f64::from(self.h[k]);
-                k += 1;
+                if let (Some(v), Some(dst)) = (h.next(), out.h.get_mut((a, b))) {
+                    *dst += f64::from(*v);
+                }
             }
-            out.g[a] += f64::from(self.g[a]);
+        }
+        for (dst, v) in out.g.iter_mut().zip(&self.g) {
+            *dst += f64::from(*v);
         }
         *self = Self::default();
     }
