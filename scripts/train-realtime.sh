@@ -51,11 +51,12 @@ training_data="dfinenet sim: 12 indoor sequences at 640x480 (rooms seeds 100-105
   --reference-sequence "$work/data640/room_handheld_100" --training-data "$training_data"
 "$python" -m dfinenet_train.train "${data[@]}" --out "$work/run3" --init-onnx "$work/stage2" --steps "${STAGE3_STEPS:-2500}" \
   --batch 8 --lr 1e-4 --threads 2 --resume
+stage3_data="$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss"
 [ -f "$work/stage3/depth.onnx" ] || "$python" -m dfinenet_train.export --checkpoint "$work/run3/last.pt" --out "$work/stage3" \
-  --reference-sequence "$work/data640/room_handheld_100" --training-data "$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss"
+  --reference-sequence "$work/data640/room_handheld_100" --training-data "$stage3_data"
 "$python" -m dfinenet_train.train "${data[@]}" --out "$work/run-smooth" --config realtime-smooth --init-onnx "$work/stage3" \
   --steps "${STAGE4_STEPS:-700}" --batch 8 --lr 1e-4 --threads 2 --resume
-stage4_data="$training_data; stage 3 from the stage-2 graphs with the fill-ratio loss; stage 4 (realtime-smooth: smooth fill + blend) from the stage-3 graphs"
+stage4_data="$stage3_data; stage 4 (realtime-smooth: smooth fill + blend) from the stage-3 graphs"
 [ -f "$work/stage4/depth.onnx" ] || "$python" -m dfinenet_train.export --checkpoint "$work/run-smooth/last.pt" --out "$work/stage4" \
   --reference-sequence "$work/data640/room_handheld_100" --training-data "$stage4_data"
 "$python" -m dfinenet_train.train "${data[@]}" --out "$work/run-gain" --config realtime-gain --init-onnx "$work/stage4" \

@@ -25,7 +25,6 @@ convolution of the graph must match one of the model's.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import onnx
@@ -52,13 +51,14 @@ def _module_path(scope: str) -> str:
 
 
 def _conv_modules(graph: onnx.GraphProto, prefix: str) -> list[tuple[str, list[str]]]:
-    """(module path, [weight, bias] initialiser names) of every Conv node."""
+    """(module path, [weight, bias] initialiser names) of every Conv node with learned
+    weights; a convolution whose weights are a Constant node is a fixed filter of the graph
+    (the sample gain's box), with nothing to load."""
+    learned = {t.name for t in graph.initializer}
     out = []
     for node in graph.node:
-        if node.op_type != "Conv":
+        if node.op_type != "Conv" or node.input[1] not in learned:
             continue
-        if re.fullmatch(r"Conv(_\d+)?", node.name[len(prefix) :]):
-            continue  # a functional convolution of fixed weights (the sample gain's box filter)
         if not node.name.startswith(prefix) or not node.name.endswith("/Conv"):
             raise ValueError(f"Conv node '{node.name}' is not named after a module")
         out.append((_module_path(node.name[len(prefix) : -len("/Conv")]), list(node.input[1:])))
