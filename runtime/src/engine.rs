@@ -4,9 +4,11 @@ use std::time::{Duration, Instant};
 
 use dfinenet_abi as abi;
 use nalgebra::Isometry3;
+use tract_linalg::multithread::{multithread_tract_scope, Executor};
 
 use crate::align::{AlignQuality, DirectAligner};
 use crate::contract::ModelMetadata;
+use crate::depth_pool::DepthPool;
 use crate::error::{EngineError, FrameError, GraphKind};
 use crate::frame::{Frame, Intrinsics};
 use crate::memory::{self, MemoryStats};
@@ -25,6 +27,11 @@ pub struct EngineConfig {
     pub pose_model: ModelSource,
     /// Pin the depth worker to the first core and the pose worker to the second.
     pub pin_workers: bool,
+    /// Threads for the depth graph: 1 runs it on the depth worker alone; more lets tract
+    /// split its matrix products over a pool of that many threads, the depth worker being one
+    /// of them and the others sharing the pose worker's core (docs/design.md §3, "Both cores
+    /// for the depth graph").
+    pub depth_threads: usize,
     /// A gap between frames longer than this drops the previous frame (no pose across a
     /// camera outage); `None` never does.
     pub max_frame_gap_us: Option<u64>,
@@ -48,13 +55,15 @@ pub struct EngineConfig {
 
 impl EngineConfig {
     /// Defaults (`dfinenet_abi::defaults`, the same as the C ABI's and the service's): pinned
-    /// workers, a 1 s gap limit, valid depth required, fixed memory with
-    /// [`memory::DEFAULT_BUDGET_BYTES`]; world = first camera, 3 warm-up frames, refinement on.
+    /// workers, [`DEFAULT_DEPTH_THREADS`] for the depth graph, a 1 s gap limit, valid depth
+    /// required, fixed memory with [`memory::DEFAULT_BUDGET_BYTES`]; world = first camera,
+    /// 3 warm-up frames, refinement on.
     pub fn new(depth_model: ModelSource, pose_model: ModelSource) -> Self {
         Self {
             depth_model,
             pose_model,
             pin_workers: abi::DFN_DEFAULT_PIN_WORKERS != 0,
+            depth_threads: DEFAULT_DEPTH_THREADS,
             max_frame_gap_us: Some(abi::DFN_DEFAULT_MAX_FRAME_GAP_US),
             require_valid_depth: abi::DFN_DEFAULT_REQUIRE_VALID_DEPTH != 0,
             world_from_first: Isometry3::identity(),
@@ -64,6 +73,10 @@ impl EngineConfig {
         }
     }
 }
+
+/// [`EngineConfig::depth_threads`] by default: both cores of the 2-core target. With one,
+/// the frame's p50 and p99 were 1–2 ms longer (`latency --depth-threads 1`, docs/latency.md).
+pub const DEFAULT_DEPTH_THREADS: usize = 2;
 
 /// Where [`Engine::process`] writes depth (metres, row-major). The caller owns the memory.
 #[derive(Debug)]
@@ -192,12 +205,17 @@ struct Graphs {
     threads: FrameThreads,
 }
 
-/// A graph runner is the job its worker runs.
-struct GraphJob(GraphRunner);
+/// A graph runner is the job its worker runs, with the executor tract splits its products
+/// over (`None`: the worker's thread alone).
+struct GraphJob(GraphRunner, Option<Executor>);
 
 impl Job for GraphJob {
     fn run(&mut self) -> Result<(), EngineError> {
-        self.0.run()
+        match &self.1 {
+            // cloning an executor clones an `Arc`: no allocation
+            Some(executor) => multithread_tract_scope(executor.clone(), || self.0.run()),
+            None => self.0.run(),
+        }
     }
 }
 
@@ -208,6 +226,9 @@ pub struct Engine {
     metadata: ModelMetadata,
     depth: Worker<GraphJob>,
     pose: Worker<GraphJob>,
+    /// The depth worker's pool (with `depth_threads > 1`); after `depth`, so that it is
+    /// dropped once the worker's loop has ended.
+    _depth_pool: Option<DepthPool>,
     /// Normalised current / previous image at pose resolution, CHW.
     pose_current: Vec<f32>,
     pose_previous: Vec<f32>,
@@ -260,8 +281,20 @@ impl Engine {
             memory::reserve(budget)?;
         }
         let [depth_core, pose_core] = if config.pin_workers { worker_cores() } else { [None, None] };
-        let depth = Worker::spawn(GraphKind::Depth, depth_core, fixed_memory, Box::new(GraphJob(depth_runner)))?;
-        let pose = Worker::spawn(GraphKind::Pose, pose_core, fixed_memory, Box::new(GraphJob(pose_runner)))?;
+        // never more threads than the machine has cores
+        let depth_threads = config.depth_threads.min(std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let depth_pool =
+            (depth_threads > 1).then(|| DepthPool::new(depth_threads, pose_core, fixed_memory)).transpose()?;
+        let depth_job = Box::new(GraphJob(depth_runner, depth_pool.as_ref().map(DepthPool::executor)));
+        let depth = Worker::spawn(
+            GraphKind::Depth,
+            depth_core,
+            fixed_memory,
+            depth_job,
+            depth_pool.as_ref().map(DepthPool::pool),
+        )?;
+        let pose =
+            Worker::spawn(GraphKind::Pose, pose_core, fixed_memory, Box::new(GraphJob(pose_runner, None)), None)?;
         let (pw, ph) = pose_graph.metadata.pose_size;
         let pose_len = 3 * pw as usize * ph as usize;
         let metadata = depth_graph.metadata;
@@ -279,6 +312,7 @@ impl Engine {
             metadata,
             depth,
             pose,
+            _depth_pool: depth_pool,
             pose_current: vec![0.0; pose_len],
             pose_previous: vec![0.0; pose_len],
             has_previous: false,

@@ -156,12 +156,11 @@ impl<'a> SparseDepth<'a> {
                     valid += data.get(range).unwrap_or(&[]).iter().filter(|&&d| d > 0).count() as u32;
                 }
                 DepthPixels::F32Metres { data } => {
+                    // counted without branches: with sparse input each would be a coin toss
                     for &d in data.get(range).unwrap_or(&[]) {
-                        if d > 0.0 && d.is_finite() {
-                            valid += 1;
-                        } else if d != 0.0 {
-                            rejected += 1;
-                        }
+                        let ok = (d > 0.0) & (d < f32::INFINITY);
+                        valid += u32::from(ok);
+                        rejected += u32::from(!ok & (d != 0.0)); // NaN, ±inf, negative
                     }
                 }
             }

@@ -36,6 +36,7 @@
 pub mod align;
 mod c_result;
 pub mod contract;
+mod depth_pool;
 mod engine;
 mod error;
 mod frame;
@@ -49,7 +50,7 @@ mod worker;
 
 pub use c_result::isometry_from_c;
 pub use dfinenet_abi as abi;
-pub use engine::{DepthOut, Engine, EngineConfig, FrameFlags, FrameResult, StageTimings};
+pub use engine::{DepthOut, Engine, EngineConfig, FrameFlags, FrameResult, StageTimings, DEFAULT_DEPTH_THREADS};
 pub use error::{EngineError, FrameError, GraphKind, ModelError};
 pub use frame::{
     DepthPixels, DepthPlaneError, Frame, FrameGeometry, Intrinsics, RgbImage, SparseDepth, MAX_SENSOR_SIDE_PX,

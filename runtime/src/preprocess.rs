@@ -109,7 +109,7 @@ const BLOCK: usize = 128;
 /// f32 rounding), and a tight loop the compiler vectorises (a const `K` for the usual 2 and 4).
 fn rgb_box_to_normalised_chw(src: &RgbImage<'_>, k: usize, dst_w: usize, dst_h: usize, out: &mut [f32]) {
     match k {
-        2 => rgb_box::<2>(src, dst_w, dst_h, &BOX2_NORMALISED, out),
+        2 => rgb_box2(src, dst_w, dst_h, out),
         4 => rgb_box::<4>(src, dst_w, dst_h, &BOX4_NORMALISED, out),
         _ => rgb_box_any(src, k, dst_w, dst_h, out),
     }
@@ -132,6 +132,32 @@ const fn box_normalised<const N: usize>(area: f32) -> [f32; N] {
 /// time, so a frame's normalisation is a table look-up instead of two divisions per value.
 static BOX2_NORMALISED: [f32; 4 * 255 + 1] = box_normalised(4.0);
 static BOX4_NORMALISED: [f32; 16 * 255 + 1] = box_normalised(16.0);
+
+/// [`rgb_box`] for K = 2 (640×480 → 320×240, the usual depth input): a pixel's two source
+/// rows as 6-byte pairs, one pass per output row, so the sums vectorise.
+fn rgb_box2(src: &RgbImage<'_>, dst_w: usize, dst_h: usize, out: &mut [f32]) {
+    let plane = dst_w * dst_h;
+    let (r_plane, rest) = out.split_at_mut(plane.min(out.len()));
+    let (g_plane, b_plane) = rest.split_at_mut(plane.min(rest.len()));
+    let look_up = |sum: u16| BOX2_NORMALISED.get(usize::from(sum)).copied().unwrap_or(0.0);
+    let rows =
+        r_plane.chunks_exact_mut(dst_w).zip(g_plane.chunks_exact_mut(dst_w)).zip(b_plane.chunks_exact_mut(dst_w));
+    for (y, ((r, g), b)) in rows.take(dst_h).enumerate() {
+        let row0 = src.row(2 * y).get(..6 * dst_w).unwrap_or(&[]);
+        let row1 = src.row(2 * y + 1).get(..6 * dst_w).unwrap_or(&[]);
+        let pixels =
+            r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()).zip(row0.chunks_exact(6)).zip(row1.chunks_exact(6));
+        for ((((dr, dg), db), p), q) in pixels {
+            if let ([r0, g0, b0, r1, g1, b1], [r2, g2, b2, r3, g3, b3]) = (p, q) {
+                let sum =
+                    |a: &u8, b: &u8, c: &u8, d: &u8| u16::from(*a) + u16::from(*b) + u16::from(*c) + u16::from(*d);
+                *dr = look_up(sum(r0, r1, r2, r3));
+                *dg = look_up(sum(g0, g1, g2, g3));
+                *db = look_up(sum(b0, b1, b2, b3));
+            }
+        }
+    }
+}
 
 fn rgb_box<const K: usize>(src: &RgbImage<'_>, dst_w: usize, dst_h: usize, normalised: &[f32], out: &mut [f32]) {
     let plane = dst_w * dst_h;
@@ -248,31 +274,41 @@ pub fn sparse_depth_to_input(
     }
 }
 
-/// A block's mean from its sum and count, both paths' one formula: the sum is of raw u16
-/// values (exact in f64) or of metres, in source row-major order; `factor` is the input
-/// scale over the units per metre ([`mean_factor`]), so one division per block.
+/// A block's mean of raw u16 values from their exact integer sum and count, both paths' one
+/// formula; `factor` is the input scale over the units per metre. Branch-free: with sparse
+/// input, whether a block holds a sample is a coin toss (a missing block has sum 0, so 0).
 #[inline]
-fn block_mean(total: f64, count: u32, factor: f64) -> f32 {
+fn raw_block_mean(sum: u64, count: u32, factor: f64) -> f32 {
+    (sum as f64 * factor / f64::from(count.max(1))) as f32
+}
+
+/// `input_scale / c` for every count `c` of a block up to 4×4 (0 for none): an f32 block's
+/// mean is its sum times this, the same number the footprint path computes for its count.
+#[inline]
+fn metres_mean_factor(input_scale: f32, count: u32) -> f32 {
     if count == 0 {
         0.0
     } else {
-        (total * factor / f64::from(count)) as f32
+        input_scale / count as f32
     }
 }
 
-/// `input_scale / per_metre`, for [`block_mean`].
+/// Whether an f32 sample in metres is valid (NaN, ±inf, 0 and negative are missing).
 #[inline]
-fn mean_factor(per_metre: f64, input_scale: f32) -> f64 {
-    f64::from(input_scale) / per_metre
+fn is_valid_metres(d: f32) -> bool {
+    d > 0.0 && d < f32::INFINITY
 }
 
-/// A valid f32 sample in metres, or `None` (NaN, ±inf, 0 and negative are missing).
+/// A valid sample as itself, a missing one as +0.0 (which leaves a sum as it was), and
+/// whether it was valid: a select, not a branch, so the loops over it vectorise.
 #[inline]
-fn valid_metres(d: f32) -> Option<f32> {
-    (d > 0.0 && d < f32::INFINITY).then_some(d)
+fn masked_metres(d: f32) -> (f32, u32) {
+    let valid = is_valid_metres(d);
+    (if valid { d } else { 0.0 }, u32::from(valid))
 }
 
-/// [`sparse_depth_to_input`] for any ratio: the mean over each output pixel's footprint.
+/// [`sparse_depth_to_input`] for any ratio: the mean over each output pixel's footprint,
+/// summed in source row-major order as the block paths sum.
 fn sparse_footprint_mean(src: &SparseDepth<'_>, dst_w: usize, dst_h: usize, input_scale: f32, out: &mut [f32]) -> u32 {
     let (src_w, src_h) = (src.width as usize, src.height as usize);
     let mut valid = 0;
@@ -281,30 +317,29 @@ fn sparse_footprint_mean(src: &SparseDepth<'_>, dst_w: usize, dst_h: usize, inpu
         let (y0, y1) = footprint(y, src_h, dst_h);
         for x in 0..dst_w {
             let (x0, x1) = footprint(x, src_w, dst_w);
-            let (mut total, mut count, mut per_metre) = (0.0f64, 0u32, 1.0f64);
-            for sy in y0..y1 {
-                let row = sy * src.stride_px;
-                for i in row + x0..row + x1 {
-                    match src.pixels {
-                        DepthPixels::U16 { data, scale } => {
-                            per_metre = f64::from(scale);
-                            if let Some(&raw) = data.get(i).filter(|&&r| r > 0) {
-                                total += f64::from(raw);
-                                count += 1;
-                            }
-                        }
-                        DepthPixels::F32Metres { data } => {
-                            if let Some(d) = data.get(i).copied().and_then(valid_metres) {
-                                total += f64::from(d);
-                                count += 1;
-                            }
-                        }
+            let rows = (y0..y1).map(|sy| sy * src.stride_px + x0..sy * src.stride_px + x1);
+            let (mean, count) = match src.pixels {
+                DepthPixels::U16 { data, scale } => {
+                    let (mut sum, mut count) = (0u64, 0u32);
+                    for raw in rows.flat_map(|r| data.get(r).unwrap_or(&[])) {
+                        sum += u64::from(*raw);
+                        count += u32::from(*raw > 0);
                     }
+                    (raw_block_mean(sum, count, f64::from(input_scale) / f64::from(scale)), count)
                 }
-            }
+                DepthPixels::F32Metres { data } => {
+                    let (mut sum, mut count) = (0.0f32, 0u32);
+                    for d in rows.flat_map(|r| data.get(r).unwrap_or(&[])) {
+                        let (m, v) = masked_metres(*d);
+                        sum += m;
+                        count += v;
+                    }
+                    (sum * metres_mean_factor(input_scale, count), count)
+                }
+            };
             valid += u32::from(count > 0);
             if let Some(cell) = cells.next() {
-                *cell = block_mean(total, count, mean_factor(per_metre, input_scale));
+                *cell = mean;
             }
         }
     }
@@ -312,7 +347,8 @@ fn sparse_footprint_mean(src: &SparseDepth<'_>, dst_w: usize, dst_h: usize, inpu
 }
 
 /// [`sparse_depth_to_input`] for an exact `K`× reduction: the same block mean on K×K blocks,
-/// accumulated over whole source rows, `BLOCK` output columns at a time.
+/// accumulated over whole source rows, `BLOCK` output columns at a time, with no branch on
+/// the samples (so the compiler vectorises the sums).
 fn sparse_box_mean<const K: usize>(
     src: &SparseDepth<'_>,
     dst_w: usize,
@@ -321,21 +357,22 @@ fn sparse_box_mean<const K: usize>(
     out: &mut [f32],
 ) -> u32 {
     let mut valid = 0u32;
+    // the mean factor of every count a K×K block can have (K ≤ 4)
+    let mut metres_factor = [0.0f32; 4 * 4 + 1];
+    for (c, f) in (0u32..).zip(metres_factor.iter_mut()) {
+        *f = metres_mean_factor(input_scale, c);
+    }
     for y in 0..dst_h {
         for x0 in (0..dst_w).step_by(BLOCK) {
             let n = BLOCK.min(dst_w - x0);
             let cells = out.get_mut(y * dst_w + x0..y * dst_w + x0 + n).unwrap_or(&mut []);
-            let source_rows = y * K..y * K + K;
-            let columns = K * x0..K * (x0 + n);
-            let mut total = [0.0f64; BLOCK];
+            let rows = (y * K..y * K + K).map(|sy| sy * src.stride_px + K * x0..sy * src.stride_px + K * (x0 + n));
             let mut count = [0u32; BLOCK];
-            let per_metre = match src.pixels {
+            match src.pixels {
                 DepthPixels::U16 { data, scale } => {
-                    // integer sums (K² · 65535 fits u32): exact, as the f64 sums of the
-                    // general path are, and a loop the compiler vectorises
+                    // integer sums (K² · 65535 fits u32): exact, as the footprint path's are
                     let mut sums = [0u32; BLOCK];
-                    for sy in source_rows {
-                        let row = data.get(sy * src.stride_px..).and_then(|r| r.get(columns.clone())).unwrap_or(&[]);
+                    for row in rows.map(|r| data.get(r).unwrap_or(&[])) {
                         for ((t, c), block) in sums.iter_mut().zip(count.iter_mut()).zip(row.chunks_exact(K)) {
                             for &raw in block {
                                 *t += u32::from(raw); // a missing sample adds 0
@@ -343,31 +380,30 @@ fn sparse_box_mean<const K: usize>(
                             }
                         }
                     }
-                    for (t, &sum) in total.iter_mut().zip(&sums) {
-                        *t = f64::from(sum);
+                    let factor = f64::from(input_scale) / f64::from(scale);
+                    for ((cell, &t), &c) in cells.iter_mut().zip(&sums).zip(&count) {
+                        *cell = raw_block_mean(u64::from(t), c, factor);
                     }
-                    f64::from(scale)
                 }
                 DepthPixels::F32Metres { data } => {
-                    for sy in source_rows {
-                        let row = data.get(sy * src.stride_px..).and_then(|r| r.get(columns.clone())).unwrap_or(&[]);
-                        for ((t, c), block) in total.iter_mut().zip(count.iter_mut()).zip(row.chunks_exact(K)) {
+                    // f32 sums (four lanes where f64 gets two): within an ulp of training's
+                    // f64 sums (`resize_depth`), and the footprint path's value exactly
+                    let mut sums = [0.0f32; BLOCK];
+                    for row in rows.map(|r| data.get(r).unwrap_or(&[])) {
+                        for ((t, c), block) in sums.iter_mut().zip(count.iter_mut()).zip(row.chunks_exact(K)) {
                             for &d in block {
-                                if let Some(d) = valid_metres(d) {
-                                    *t += f64::from(d);
-                                    *c += 1;
-                                }
+                                let (m, v) = masked_metres(d);
+                                *t += m;
+                                *c += v;
                             }
                         }
                     }
-                    1.0
+                    for ((cell, &t), &c) in cells.iter_mut().zip(&sums).zip(&count) {
+                        *cell = t * metres_factor.get(c as usize).copied().unwrap_or(0.0);
+                    }
                 }
-            };
-            let factor = mean_factor(per_metre, input_scale);
-            for ((cell, &t), &c) in cells.iter_mut().zip(&total).zip(&count) {
-                *cell = block_mean(t, c, factor);
-                valid += u32::from(c > 0);
             }
+            valid += count.iter().take(n).map(|&c| u32::from(c > 0)).sum::<u32>();
         }
     }
     valid
@@ -376,7 +412,14 @@ fn sparse_box_mean<const K: usize>(
 /// Resamples a single-channel plane (`src_w`×`src_h`, row-major) to `dst_w`×`dst_h`
 /// (area when shrinking, bilinear when enlarging). Used for depth at sensor resolution.
 pub fn resample_plane(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
-    if dst_w >= src_w && dst_h >= src_h {
+    if (dst_w, dst_h) == (src_w, src_h) {
+        // what every path computes for equal sizes (one tap of weight 1), as a copy
+        for (d, s) in dst.iter_mut().zip(src).take(dst_w * dst_h) {
+            *d = *s;
+        }
+    } else if (dst_w, dst_h) == (2 * src_w, 2 * src_h) {
+        enlarge_plane_2x(src, src_w, src_h, dst)
+    } else if dst_w >= src_w && dst_h >= src_h {
         enlarge_plane(src, src_w, src_h, dst, dst_w, dst_h)
     } else if let Some(k) = integer_ratio(src_w, src_h, dst_w, dst_h) {
         shrink_plane_box(src, src_w, k, dst, dst_w, dst_h)
@@ -389,6 +432,9 @@ pub fn resample_plane(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], 
 /// box mean, whole source rows at a time. The general path's value up to f32 rounding (it
 /// weights each tap by 1/k² instead of dividing the sum).
 fn shrink_plane_box(src: &[f32], src_w: usize, k: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
+    if k == 2 {
+        return halve_plane(src, src_w, dst, dst_w, dst_h);
+    }
     let area = (k * k) as f32;
     for (y, cells) in dst.chunks_exact_mut(dst_w).take(dst_h).enumerate() {
         for x0 in (0..dst_w).step_by(BLOCK) {
@@ -402,6 +448,21 @@ fn shrink_plane_box(src: &[f32], src_w: usize, k: usize, dst: &mut [f32], dst_w:
             }
             for (cell, a) in cells.iter_mut().skip(x0).zip(&acc).take(n) {
                 *cell = a / area;
+            }
+        }
+    }
+}
+
+/// [`shrink_plane_box`] for k = 2 (the pose input from the depth input, the aligner's
+/// pyramid): each output the mean of its 2×2 block, a loop over source column pairs that the
+/// compiler vectorises.
+fn halve_plane(src: &[f32], src_w: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
+    for (y, cells) in dst.chunks_exact_mut(dst_w).take(dst_h).enumerate() {
+        let row0 = src.get(2 * y * src_w..(2 * y + 1) * src_w).unwrap_or(&[]);
+        let row1 = src.get((2 * y + 1) * src_w..(2 * y + 2) * src_w).unwrap_or(&[]);
+        for ((cell, a), b) in cells.iter_mut().zip(row0.chunks_exact(2)).zip(row1.chunks_exact(2)) {
+            if let ([a0, a1], [b0, b1]) = (a, b) {
+                *cell = ((a0 + a1) + (b0 + b1)) / 4.0;
             }
         }
     }
@@ -439,6 +500,53 @@ fn linear_taps(o: usize, src_len: usize, dst_len: usize) -> (usize, usize, f32, 
     });
     let [(i0, w0), (i1, w1)] = taps;
     (i0, if n > 1 { i1 } else { i0 }, w0, w1)
+}
+
+/// [`resample_plane`] for an exact 2× enlargement (model depth → a sensor twice its size, the
+/// usual case): output columns 2j−1 and 2j both lie between source columns j−1 and j, with
+/// weights (¾, ¼) and (¼, ¾), so a row is a sweep over source column pairs the compiler
+/// vectorises. Each value is the general path's sum, term for term and in its order, so the
+/// same bits; the first and last columns (one source column) take the general taps.
+fn enlarge_plane_2x(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32]) {
+    let dst_w = 2 * src_w;
+    let (first, last) = (linear_taps(0, src_w, dst_w), linear_taps(dst_w - 1, src_w, dst_w));
+    for (y, cells) in dst.chunks_exact_mut(dst_w).take(2 * src_h).enumerate() {
+        let (r0, r1, wy0, wy1) = linear_taps(y, src_h, 2 * src_h);
+        let row0 = src.get(r0 * src_w..(r0 + 1) * src_w).unwrap_or(&[]);
+        let row1 = src.get(r1 * src_w..(r1 + 1) * src_w).unwrap_or(&[]);
+        let bilinear = |(c0, c1, wx0, wx1): (usize, usize, f32, f32)| {
+            let at = |row: &[f32], i: usize| row.get(i).copied().unwrap_or(0.0);
+            let mut acc = 0.0f32;
+            acc += wy0 * wx0 * at(row0, c0);
+            acc += wy0 * wx1 * at(row0, c1);
+            acc += wy1 * wx0 * at(row1, c0);
+            acc += wy1 * wx1 * at(row1, c1);
+            acc
+        };
+        let (Some((head, rest)), true) = (cells.split_first_mut(), src_w > 0) else { continue };
+        *head = bilinear(first);
+        let Some((tail, middle)) = rest.split_last_mut() else { continue };
+        *tail = bilinear(last);
+        // the products the general path forms, (wy · wx) first
+        let (near0, far0, near1, far1) = (wy0 * 0.75, wy0 * 0.25, wy1 * 0.75, wy1 * 0.25);
+        let pairs = middle.chunks_exact_mut(2).zip(row0.windows(2)).zip(row1.windows(2));
+        for ((out, a), b) in pairs {
+            if let ([o0, o1], [a0, a1], [b0, b1]) = (out, a, b) {
+                let mut acc = 0.0f32;
+                acc += near0 * a0;
+                acc += far0 * a1;
+                acc += near1 * b0;
+                acc += far1 * b1;
+                *o0 = acc;
+                let mut acc = 0.0f32;
+                acc += far0 * a0;
+                acc += near0 * a1;
+                acc += far1 * b0;
+                acc += near1 * b1;
+                *o1 = acc;
+            }
+        }
+    }
 }
 
 /// [`resample_plane`] when neither axis shrinks (model depth → sensor resolution): bilinear,
@@ -628,9 +736,14 @@ mod tests {
 
     #[test]
     fn enlarging_fast_path_equals_the_per_pixel_path() {
-        for (sw, sh, dw, dh) in
-            [(320usize, 240usize, 640usize, 480usize), (3, 2, 5, 4), (200, 10, 300, 10), (7, 7, 7, 7)]
-        {
+        for (sw, sh, dw, dh) in [
+            (320usize, 240usize, 640usize, 480usize),
+            (3, 2, 5, 4),
+            (3, 2, 6, 4),
+            (1, 1, 2, 2),
+            (200, 10, 300, 10),
+            (7, 7, 7, 7),
+        ] {
             let src: Vec<f32> = (0..sw * sh).map(|i| 0.5 + ((i * 7919) % 1000) as f32 * 0.013).collect();
             let (mut fast, mut general) = (vec![0.0f32; dw * dh], vec![0.0f32; dw * dh]);
             resample_plane(&src, sw, sh, &mut fast, dw, dh);

@@ -118,6 +118,9 @@ pub(crate) struct Worker<J: Job> {
     idle: Option<Box<J>>,
     handoff: Arc<Handoff<J>>,
     thread: Option<JoinHandle<()>>,
+    /// The pool one of whose threads runs the loop instead (the depth worker with both cores
+    /// for the depth graph); kept until the loop has ended.
+    pool: Option<Arc<rayon::ThreadPool>>,
     /// The thread's lane of the fixed pool; given back after the thread has ended (fields
     /// drop after `Drop::drop`, which joins it).
     _lane: Option<LaneLease>,
@@ -125,12 +128,15 @@ pub(crate) struct Worker<J: Job> {
 
 impl<J: Job> Worker<J> {
     /// Starts the thread `dfn-<graph>`, pinned to `core` when given and available; with
-    /// `fixed_memory` its allocations (tract's tensors) come from the fixed arena.
+    /// `fixed_memory` its allocations (tract's tensors) come from the fixed arena. With
+    /// `pool`, the loop runs on one of that pool's threads instead of a thread of its own
+    /// (`depth_pool.rs`).
     pub fn spawn(
         graph: GraphKind,
         core: Option<core_affinity::CoreId>,
         fixed_memory: bool,
         job: Box<J>,
+        pool: Option<Arc<rayon::ThreadPool>>,
     ) -> Result<Self, EngineError> {
         let handoff = Arc::new(Handoff::<J> { to_worker: Slot::new(), from_worker: Slot::new() });
         let theirs = CloseOnExit(Arc::clone(&handoff));
@@ -138,43 +144,52 @@ impl<J: Job> Worker<J> {
         // workers' lanes in the same order whatever the threads' start-up timing.
         let lane = fixed_memory.then(LaneLease::acquire);
         let lane_id = lane.as_ref().map(LaneLease::id);
-        let thread = std::thread::Builder::new()
-            .name(format!("dfn-{graph}"))
-            .spawn(move || {
-                if let Some(core) = core {
-                    if core_affinity::set_for_current(core) {
-                        log::debug!("{graph} worker pinned to core {}", core.id);
-                    } else {
-                        log::warn!("{graph} worker: could not pin to core {}", core.id);
-                    }
+        let body = move || {
+            if let Some(core) = core {
+                if core_affinity::set_for_current(core) {
+                    log::debug!("{graph} worker pinned to core {}", core.id);
+                } else {
+                    log::warn!("{graph} worker: could not pin to core {}", core.id);
                 }
-                let _fixed_memory = lane_id.map(FixedScope::enter_leased);
-                let handoff = &theirs.0;
-                while let Some(message) = handoff.to_worker.take() {
-                    let mut job = match message {
-                        ToWorker::Run(job) => job,
-                        ToWorker::Retire(job) => {
-                            let _ = catch_unwind(AssertUnwindSafe(move || drop(job)));
-                            break;
-                        }
-                    };
-                    let start = Instant::now();
-                    let counters = Snapshot::now();
-                    let result = match catch_unwind(AssertUnwindSafe(|| job.run())) {
-                        Ok(r) => r,
-                        Err(_) => Err(EngineError::WorkerPanicked { graph }),
-                    };
-                    if handoff
-                        .from_worker
-                        .put(Done { job, result, elapsed: start.elapsed(), counters: counters.since() })
-                        .is_err()
-                    {
+            }
+            let _fixed_memory = lane_id.map(FixedScope::enter_leased);
+            let handoff = &theirs.0;
+            while let Some(message) = handoff.to_worker.take() {
+                let mut job = match message {
+                    ToWorker::Run(job) => job,
+                    ToWorker::Retire(job) => {
+                        let _ = catch_unwind(AssertUnwindSafe(move || drop(job)));
                         break;
                     }
+                };
+                let start = Instant::now();
+                let counters = Snapshot::now();
+                let result = match catch_unwind(AssertUnwindSafe(|| job.run())) {
+                    Ok(r) => r,
+                    Err(_) => Err(EngineError::WorkerPanicked { graph }),
+                };
+                if handoff
+                    .from_worker
+                    .put(Done { job, result, elapsed: start.elapsed(), counters: counters.since() })
+                    .is_err()
+                {
+                    break;
                 }
-            })
-            .map_err(|source| EngineError::Spawn { graph, source })?;
-        Ok(Self { graph, idle: Some(job), handoff, thread: Some(thread), _lane: lane })
+            }
+        };
+        let thread = match &pool {
+            Some(pool) => {
+                pool.spawn(body);
+                None
+            }
+            None => Some(
+                std::thread::Builder::new()
+                    .name(format!("dfn-{graph}"))
+                    .spawn(body)
+                    .map_err(|source| EngineError::Spawn { graph, source })?,
+            ),
+        };
+        Ok(Self { graph, idle: Some(job), handoff, thread, pool, _lane: lane })
     }
 
     /// The idle job, to fill inputs or read outputs. Fails only if the job was lost with
@@ -215,6 +230,9 @@ impl<J: Job> Drop for Worker<J> {
         self.handoff.to_worker.close();
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();
+        } else if self.pool.is_some() {
+            // a pool's thread cannot be joined: the loop has ended once it closed this slot
+            while self.handoff.from_worker.take().is_some() {}
         }
     }
 }

@@ -49,6 +49,9 @@ struct Args {
     /// Fixed memory (the engine's default) or the system allocator.
     #[arg(long, value_enum, default_value = "system")]
     memory: Memory,
+    /// Threads for the depth graph (`EngineConfig::depth_threads`).
+    #[arg(long, default_value_t = dfinenet_runtime::DEFAULT_DEPTH_THREADS)]
+    depth_threads: usize,
     /// Write the figures as JSON here too.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -68,6 +71,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let depth = args.depth.unwrap_or_else(|| model("depth.onnx"));
     let pose = args.pose.unwrap_or_else(|| model("pose.onnx"));
     let mut config = EngineConfig::new(ModelSource::path(&depth), ModelSource::path(&pose));
+    config.depth_threads = args.depth_threads;
     if let Memory::System = args.memory {
         config.memory_budget_bytes = None;
     }

@@ -87,6 +87,10 @@ struct Args {
     /// Pin the engine's workers to cores.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pin: bool,
+    /// Threads for the depth graph (`EngineConfig::depth_threads`; the Rust API only, the C
+    /// API takes the engine's default).
+    #[arg(long, default_value_t = dfinenet_runtime::DEFAULT_DEPTH_THREADS)]
+    depth_threads: usize,
     /// Check that it runs; do not judge the figures (CI on a shared machine).
     #[arg(long)]
     smoke: bool,
@@ -130,12 +134,14 @@ impl Driver {
         depth: &PathBuf,
         pose: &PathBuf,
         pin: bool,
+        depth_threads: usize,
     ) -> Result<Self, Box<dyn std::error::Error>> {
         let fixed = matches!(memory, Memory::Fixed);
         match api {
             Api::Rust => {
                 let mut config = EngineConfig::new(ModelSource::path(depth), ModelSource::path(pose));
                 config.pin_workers = pin;
+                config.depth_threads = depth_threads;
                 if !fixed {
                     config.memory_budget_bytes = None;
                 }
@@ -495,7 +501,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let frames = args.frames.unwrap_or(budget.frames);
     let runs = args.runs.unwrap_or(budget.runs).max(1);
     let recorded = record(w, h, 16)?;
-    let mut driver = Driver::new(args.api, args.memory, &depth, &pose, args.pin)?;
+    let mut driver = Driver::new(args.api, args.memory, &depth, &pose, args.pin, args.depth_threads)?;
     let (mw, mh) = driver.model_size();
     let mut out = vec![0.0f32; (mw * mh) as usize];
     let period = Duration::from_secs_f64(1.0 / budget.camera_rate_hz);

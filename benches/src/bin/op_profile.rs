@@ -4,16 +4,34 @@
 //! output size is computed in the graph, or a 1-channel convolution at high resolution).
 //! Prints Markdown; `--json` writes the numbers for `benches/ort/report.py`.
 //!
-//! `$CARGO_TARGET_DIR/release/op_profile [--depth D --pose P] [--runs N] [--json out.json]`
+//! Runs in the engine's fixed memory by default (docs/fixed-memory.md): with glibc malloc,
+//! tract's large per-op outputs can be returned to the kernel and faulted in again on the next
+//! run, which charges page faults to whichever op touches the fresh buffer first (a `Pad` or
+//! a `Concat`) — a cost the engine does not pay. `--memory system` shows it.
+//!
+//! `$CARGO_TARGET_DIR/release/op_profile [--depth D --pose P] [--runs N] [--memory system] [--json out.json]`
 
 use std::path::PathBuf;
 use std::time::Duration;
 
-use clap::Parser;
+use clap::{Parser, ValueEnum};
 use dfinenet_benches::machine::Machine;
+use dfinenet_runtime::memory::{FixedMemory, FixedScope, DEFAULT_BUDGET_BYTES};
 use dfinenet_runtime::profile::{profile_graph, GraphProfile};
 use dfinenet_runtime::{GraphKind, ModelSource};
 use serde::Serialize;
+
+// The product's allocator; `--memory system` reserves no arena, so it passes through.
+#[global_allocator]
+static ALLOC: FixedMemory = FixedMemory::system();
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Memory {
+    /// The fixed arena, pre-faulted, as the engine runs by default.
+    Fixed,
+    /// The system allocator (glibc malloc).
+    System,
+}
 
 #[derive(Parser)]
 #[command(about = "Per-op time of the DFineNet-RT graphs in tract")]
@@ -36,6 +54,12 @@ struct Args {
     /// Pin the profiling thread to this core.
     #[arg(long, default_value_t = 0)]
     core: usize,
+    /// Threads tract splits its matrix products over (a pool of this many; 1: none).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Where tract's tensors live while profiling.
+    #[arg(long, value_enum, default_value_t = Memory::Fixed)]
+    memory: Memory,
     /// Write the profile as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -175,6 +199,12 @@ fn pin_to_core(core: usize) {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let machine = Machine::probe(); // before pinning, which narrows the CPUs it sees
+                                    // before pinning too: threads inherit the CPUs of the thread that starts them
+    let pool = (args.threads > 1).then(|| tract_linalg::multithread::Executor::multithread(args.threads));
+    if pool.is_some() {
+        // as the engine's depth pool does (runtime/src/depth_pool.rs): products only
+        tract_linalg::multithread::set_threading_element_threshold(usize::MAX);
+    }
     pin_to_core(args.core);
     let depth = args.depth.unwrap_or_else(|| shipped("depth.onnx"));
     let pose = args.pose.unwrap_or_else(|| shipped("pose.onnx"));
@@ -185,9 +215,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         machine.simd_flags.join(" "),
         machine.kernel
     );
+    let _scope = match args.memory {
+        Memory::Fixed => {
+            dfinenet_runtime::memory::reserve(DEFAULT_BUDGET_BYTES)?;
+            Some(FixedScope::enter())
+        }
+        Memory::System => None,
+    };
+    println!("memory: {:?}, tract threads: {}\n", args.memory, args.threads);
     let mut graphs = Vec::new();
     for (kind, path) in [(GraphKind::Depth, &depth), (GraphKind::Pose, &pose)] {
-        let p = profile_graph(kind, &ModelSource::path(path), args.warmup, args.runs)?;
+        let profile = || profile_graph(kind, &ModelSource::path(path), args.warmup, args.runs);
+        let p = if let Some(pool) = &pool {
+            tract_linalg::multithread::multithread_tract_scope(pool.clone(), profile)?
+        } else {
+            profile()?
+        };
         let g = to_json(&p);
         print_markdown(&g, args.top);
         graphs.push(g);
