@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use dfinenet_runtime::preprocess::{halve_chw, resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
-use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource};
+use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource, SparseDepth};
 use dfinenet_test_support::SyntheticFrame;
 
 // Engines reserve fixed memory by default (design §8).
@@ -41,6 +41,21 @@ fn preprocessing(c: &mut Criterion) {
     });
     g.bench_function("sparse depth 640x480 -> 320x240", |b| {
         b.iter(|| sparse_depth_to_input(black_box(&f.depth), 320, 240, 1.0 / 15.0, &mut sparse))
+    });
+    // the same samples as a Kinect/RealSense delivers them (u16, 5000 per metre)
+    let raw: Vec<u16> = (0..640 * 480)
+        .map(|i| {
+            let (x, y) = (i % 640, i / 640);
+            let d = match f.depth.pixels {
+                dfinenet_runtime::DepthPixels::F32Metres { data } => data.get(y * f.depth.stride_px + x).copied(),
+                dfinenet_runtime::DepthPixels::U16 { data, scale } => data.get(i).map(|&r| f32::from(r) / scale),
+            };
+            d.filter(|d| d.is_finite() && *d > 0.0).map_or(0, |d| (d * 5000.0).min(65535.0) as u16)
+        })
+        .collect();
+    let raw_depth = SparseDepth::packed_u16(&raw, 5000.0, 640, 480);
+    g.bench_function("sparse depth u16 640x480 -> 320x240", |b| {
+        b.iter(|| sparse_depth_to_input(black_box(&raw_depth), 320, 240, 1.0 / 15.0, &mut sparse))
     });
     g.finish();
     c.bench_function("postprocess/depth 320x240 -> 640x480 (sensor resolution)", |b| {

@@ -9,7 +9,8 @@
 //! The pool's other threads are pinned to the pose worker's core: they take their share of a
 //! product whenever that core is free of the pose graph and the pose refinement.
 
-use std::sync::Arc;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
 
 use rayon::{ThreadPool, ThreadPoolBuilder};
 use tract_linalg::multithread::Executor;
@@ -19,7 +20,10 @@ use crate::memory::{FixedScope, LaneLease};
 
 /// The pool the depth worker runs in, and the fixed-memory lanes of its threads.
 pub(crate) struct DepthPool {
-    pool: Arc<ThreadPool>,
+    pool: Option<Arc<ThreadPool>>,
+    threads: usize,
+    /// How many of the pool's threads have ended, for [`Drop`] to wait on.
+    exited: Arc<(Mutex<usize>, Condvar)>,
     /// One per pool thread, released when the engine is dropped.
     _lanes: Vec<LaneLease>,
 }
@@ -35,6 +39,8 @@ impl DepthPool {
         let lanes: Vec<LaneLease> =
             if fixed_memory { (0..threads).map(|_| LaneLease::acquire()).collect() } else { Vec::new() };
         let lane_ids: Vec<_> = lanes.iter().map(LaneLease::id).collect();
+        let exited = Arc::new((Mutex::new(0usize), Condvar::new()));
+        let on_exit = Arc::clone(&exited);
         let pool = ThreadPoolBuilder::new()
             .num_threads(threads)
             .thread_name(|i| format!("dfn-depth-{i}"))
@@ -50,6 +56,11 @@ impl DepthPool {
                     std::mem::forget(FixedScope::enter_leased(lane));
                 }
             })
+            .exit_handler(move |_| {
+                let (count, ended) = &*on_exit;
+                *count.lock().unwrap_or_else(std::sync::PoisonError::into_inner) += 1;
+                ended.notify_all();
+            })
             .build()
             .map_err(|e| EngineError::Spawn {
                 graph: GraphKind::Depth,
@@ -60,16 +71,31 @@ impl DepthPool {
         // (`op_profile --threads 2`, docs/latency.md). The setting is tract's, process-wide;
         // single-thread executors never split anything.
         tract_linalg::multithread::set_threading_element_threshold(usize::MAX);
-        Ok(Self { pool: Arc::new(pool), _lanes: lanes })
+        Ok(Self { pool: Some(Arc::new(pool)), threads, exited, _lanes: lanes })
     }
 
     /// The pool, for the depth worker to run in.
-    pub fn pool(&self) -> Arc<ThreadPool> {
-        Arc::clone(&self.pool)
+    pub fn pool(&self) -> Option<Arc<ThreadPool>> {
+        self.pool.clone()
     }
 
     /// What tract runs its products on, inside [`tract_linalg::multithread::multithread_tract_scope`].
-    pub fn executor(&self) -> Executor {
-        Executor::MultiThread(Arc::clone(&self.pool))
+    pub fn executor(&self) -> Option<Executor> {
+        self.pool.clone().map(Executor::MultiThread)
+    }
+}
+
+impl Drop for DepthPool {
+    /// Waits (at most a second) for the pool's threads to end before their lanes are given
+    /// back, so that the next engine's threads find the blocks these ones gave back instead of
+    /// carving new ones while these still hold theirs.
+    fn drop(&mut self) {
+        drop(self.pool.take()); // the last reference: rayon tells the threads to end
+        let (count, ended) = &*self.exited;
+        let guard = count.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let waited = ended.wait_timeout_while(guard, Duration::from_secs(1), |n| *n < self.threads);
+        if waited.map_or(true, |(_, timeout)| timeout.timed_out()) {
+            log::warn!("depth pool: its threads did not end within a second");
+        }
     }
 }

@@ -11,7 +11,7 @@ use crate::contract::ModelMetadata;
 use crate::depth_pool::DepthPool;
 use crate::error::{EngineError, FrameError, GraphKind};
 use crate::frame::{Frame, Intrinsics};
-use crate::memory::{self, MemoryStats};
+use crate::memory::{self, LaneLease, MemoryStats};
 use crate::model::{GraphRunner, LoadedGraph, ModelSource};
 use crate::pose::{isometry_from_vec6, Trajectory};
 use crate::preprocess;
@@ -281,20 +281,25 @@ impl Engine {
             memory::reserve(budget)?;
         }
         let [depth_core, pose_core] = if config.pin_workers { worker_cores() } else { [None, None] };
+        // The workers' lanes of the fixed pool are leased here, on this thread, before the
+        // depth pool's: lanes are handed out again oldest-released first, and an engine gives
+        // them back in this order (depth worker, pose worker, pool), so the next engine's
+        // threads find the blocks their predecessors carved (see memory/mod.rs).
+        let depth_lane = fixed_memory.then(LaneLease::acquire);
+        let pose_lane = fixed_memory.then(LaneLease::acquire);
         // never more threads than the machine has cores
         let depth_threads = config.depth_threads.min(std::thread::available_parallelism().map_or(1, |n| n.get()));
         let depth_pool =
             (depth_threads > 1).then(|| DepthPool::new(depth_threads, pose_core, fixed_memory)).transpose()?;
-        let depth_job = Box::new(GraphJob(depth_runner, depth_pool.as_ref().map(DepthPool::executor)));
+        let depth_job = Box::new(GraphJob(depth_runner, depth_pool.as_ref().and_then(DepthPool::executor)));
         let depth = Worker::spawn(
             GraphKind::Depth,
             depth_core,
-            fixed_memory,
+            depth_lane,
             depth_job,
-            depth_pool.as_ref().map(DepthPool::pool),
+            depth_pool.as_ref().and_then(DepthPool::pool),
         )?;
-        let pose =
-            Worker::spawn(GraphKind::Pose, pose_core, fixed_memory, Box::new(GraphJob(pose_runner, None)), None)?;
+        let pose = Worker::spawn(GraphKind::Pose, pose_core, pose_lane, Box::new(GraphJob(pose_runner, None)), None)?;
         let (pw, ph) = pose_graph.metadata.pose_size;
         let pose_len = 3 * pw as usize * ph as usize;
         let metadata = depth_graph.metadata;

@@ -127,22 +127,19 @@ pub(crate) struct Worker<J: Job> {
 }
 
 impl<J: Job> Worker<J> {
-    /// Starts the thread `dfn-<graph>`, pinned to `core` when given and available; with
-    /// `fixed_memory` its allocations (tract's tensors) come from the fixed arena. With
+    /// Starts the thread `dfn-<graph>`, pinned to `core` when given and available; with a
+    /// `lane` of the fixed pool its allocations (tract's tensors) come from the fixed arena. With
     /// `pool`, the loop runs on one of that pool's threads instead of a thread of its own
     /// (`depth_pool.rs`).
     pub fn spawn(
         graph: GraphKind,
         core: Option<core_affinity::CoreId>,
-        fixed_memory: bool,
+        lane: Option<LaneLease>,
         job: Box<J>,
         pool: Option<Arc<rayon::ThreadPool>>,
     ) -> Result<Self, EngineError> {
         let handoff = Arc::new(Handoff::<J> { to_worker: Slot::new(), from_worker: Slot::new() });
         let theirs = CloseOnExit(Arc::clone(&handoff));
-        // Leased here, on the spawning thread, so engines built one after the other get their
-        // workers' lanes in the same order whatever the threads' start-up timing.
-        let lane = fixed_memory.then(LaneLease::acquire);
         let lane_id = lane.as_ref().map(LaneLease::id);
         let body = move || {
             if let Some(core) = core {
