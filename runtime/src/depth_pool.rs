@@ -87,8 +87,7 @@ impl DepthPool {
 
 impl Drop for DepthPool {
     /// Waits (at most a second) for the pool's threads to end before their lanes are given
-    /// back, so that the next engine's threads find the blocks these ones gave back instead of
-    /// carving new ones while these still hold theirs.
+    /// back: when an engine's drop returns, no thread of it still runs or holds blocks.
     fn drop(&mut self) {
         drop(self.pool.take()); // the last reference: rayon tells the threads to end
         let (count, ended) = &*self.exited;

@@ -502,6 +502,19 @@ fn linear_taps(o: usize, src_len: usize, dst_len: usize) -> (usize, usize, f32, 
     (i0, if n > 1 { i1 } else { i0 }, w0, w1)
 }
 
+/// One bilinear value from two source rows and their weights, at column taps
+/// `(c0, c1, wx0, wx1)` ([`linear_taps`]): the general path's four terms in its order.
+#[inline]
+fn bilinear((row0, row1, wy0, wy1): (&[f32], &[f32], f32, f32), (c0, c1, wx0, wx1): (usize, usize, f32, f32)) -> f32 {
+    let at = |row: &[f32], i: usize| row.get(i).copied().unwrap_or(0.0);
+    let mut acc = 0.0f32;
+    acc += wy0 * wx0 * at(row0, c0);
+    acc += wy0 * wx1 * at(row0, c1);
+    acc += wy1 * wx0 * at(row1, c0);
+    acc += wy1 * wx1 * at(row1, c1);
+    acc
+}
+
 /// [`resample_plane`] for an exact 2× enlargement (model depth → a sensor twice its size, the
 /// usual case): output columns 2j−1 and 2j both lie between source columns j−1 and j, with
 /// weights (¾, ¼) and (¼, ¾), so a row is a sweep over source column pairs the compiler
@@ -514,19 +527,10 @@ fn enlarge_plane_2x(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32]) {
         let (r0, r1, wy0, wy1) = linear_taps(y, src_h, 2 * src_h);
         let row0 = src.get(r0 * src_w..(r0 + 1) * src_w).unwrap_or(&[]);
         let row1 = src.get(r1 * src_w..(r1 + 1) * src_w).unwrap_or(&[]);
-        let bilinear = |(c0, c1, wx0, wx1): (usize, usize, f32, f32)| {
-            let at = |row: &[f32], i: usize| row.get(i).copied().unwrap_or(0.0);
-            let mut acc = 0.0f32;
-            acc += wy0 * wx0 * at(row0, c0);
-            acc += wy0 * wx1 * at(row0, c1);
-            acc += wy1 * wx0 * at(row1, c0);
-            acc += wy1 * wx1 * at(row1, c1);
-            acc
-        };
         let (Some((head, rest)), true) = (cells.split_first_mut(), src_w > 0) else { continue };
-        *head = bilinear(first);
+        *head = bilinear((row0, row1, wy0, wy1), first);
         let Some((tail, middle)) = rest.split_last_mut() else { continue };
-        *tail = bilinear(last);
+        *tail = bilinear((row0, row1, wy0, wy1), last);
         // the products the general path forms, (wy · wx) first
         let (near0, far0, near1, far1) = (wy0 * 0.75, wy0 * 0.25, wy1 * 0.75, wy1 * 0.25);
         let pairs = middle.chunks_exact_mut(2).zip(row0.windows(2)).zip(row1.windows(2));
@@ -564,14 +568,8 @@ fn enlarge_plane(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], dst_w
             let row0 = src.get(r0 * src_w..(r0 + 1) * src_w).unwrap_or(&[]);
             let row1 = src.get(r1 * src_w..(r1 + 1) * src_w).unwrap_or(&[]);
             let cells = dst.get_mut(y * dst_w + x0..y * dst_w + x0 + n).unwrap_or(&mut []);
-            for (cell, &(c0, c1, wx0, wx1)) in cells.iter_mut().zip(&columns) {
-                let at = |row: &[f32], i: usize| row.get(i).copied().unwrap_or(0.0);
-                let mut acc = 0.0f32;
-                acc += wy0 * wx0 * at(row0, c0);
-                acc += wy0 * wx1 * at(row0, c1);
-                acc += wy1 * wx0 * at(row1, c0);
-                acc += wy1 * wx1 * at(row1, c1);
-                *cell = acc;
+            for (cell, &taps) in cells.iter_mut().zip(&columns) {
+                *cell = bilinear((row0, row1, wy0, wy1), taps);
             }
         }
     }
