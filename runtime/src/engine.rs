@@ -74,9 +74,10 @@ impl EngineConfig {
     }
 }
 
-/// [`EngineConfig::depth_threads`] by default: both cores of the 2-core target. With one,
-/// the frame's p50 and p99 were 1–2 ms longer (`latency --depth-threads 1`, docs/latency.md).
-pub const DEFAULT_DEPTH_THREADS: usize = 2;
+/// [`EngineConfig::depth_threads`] by default: one, until two threads keep every fixed-memory
+/// guarantee (docs/fixed-memory.md). Two shortened the frame's p50 and p99 by 1–2 ms on the
+/// 2-core target (`latency --depth-threads 2`, docs/latency.md).
+pub const DEFAULT_DEPTH_THREADS: usize = 1;
 
 /// Where [`Engine::process`] writes depth (metres, row-major). The caller owns the memory.
 #[derive(Debug)]

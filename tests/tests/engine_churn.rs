@@ -6,7 +6,7 @@
 //! the fifth engine failed its warm-up with "fixed memory exhausted".
 //! Also: a larger budget after the first reservation is refused with what to do instead.
 //!
-//! That holds with one depth thread. With two (the default, docs/design.md §3), each engine
+//! That holds with one depth thread (the default). With two (docs/design.md §3), each engine
 //! still leaves about 4.5 KiB carved in the arena that no later engine reuses — a known defect,
 //! not yet traced (docs/fixed-memory.md); the second phase bounds it, so it cannot grow.
 
