@@ -158,7 +158,7 @@ impl<'a> SparseDepth<'a> {
                 DepthPixels::F32Metres { data } => {
                     // counted without branches: with sparse input each would be a coin toss
                     for &d in data.get(range).unwrap_or(&[]) {
-                        let ok = (d > 0.0) & (d < f32::INFINITY);
+                        let ok = is_valid_metres(d);
                         valid += u32::from(ok);
                         rejected += u32::from(!ok & (d != 0.0)); // NaN, ±inf, negative
                     }
@@ -167,6 +167,13 @@ impl<'a> SparseDepth<'a> {
         }
         (valid, rejected)
     }
+}
+
+/// Whether an f32 sample in metres is valid (NaN, ±inf, 0 and negative are missing): the one
+/// rule of the census and of the sparse reduction.
+#[inline]
+pub(crate) fn is_valid_metres(d: f32) -> bool {
+    d > 0.0 && d < f32::INFINITY
 }
 
 /// Why the bytes of a depth plane cannot be read as samples.

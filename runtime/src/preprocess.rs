@@ -7,7 +7,7 @@
 //!   pixel is the coverage-weighted mean of the source pixels under it;
 //! - enlarging: bilinear with pixel centres at `i + 0.5`.
 
-use crate::frame::{DepthPixels, RgbImage, SparseDepth};
+use crate::frame::{is_valid_metres, DepthPixels, RgbImage, SparseDepth};
 
 /// Calls `tap(source_index, weight)` for output index `o` of an axis resampled from
 /// `src_len` to `dst_len` samples. Weights sum to 1.
@@ -291,12 +291,6 @@ fn metres_mean_factor(input_scale: f32, count: u32) -> f32 {
     } else {
         input_scale / count as f32
     }
-}
-
-/// Whether an f32 sample in metres is valid (NaN, ±inf, 0 and negative are missing).
-#[inline]
-fn is_valid_metres(d: f32) -> bool {
-    d > 0.0 && d < f32::INFINITY
 }
 
 /// A valid sample as itself, a missing one as +0.0 (which leaves a sum as it was), and
