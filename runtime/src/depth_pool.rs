@@ -8,6 +8,18 @@
 //! runs inline and the split goes through that thread's deque, which rayon sizes at start-up.
 //! The pool's other threads are pinned to the pose worker's core: they take their share of a
 //! product whenever that core is free of the pose graph and the pose refinement.
+//!
+//! Why one lane for the whole pool (docs/fixed-memory.md): a freed block joins the freeing
+//! thread's lane, and the pool's threads free each other's blocks — crossbeam-epoch, under
+//! rayon's deques, registers a record for every thread and frees it later from whichever
+//! thread collects. With a lane per thread those records drifted to a lane that never asks
+//! for them again, and every engine built carved them anew. On one lane they are reused.
+//!
+//! Why the helpers run the graph once at warm-up ([`warm_other_threads`]): each thread keeps
+//! a scratch buffer for tract's product kernels that grows to the largest product it has
+//! computed a tile of. A helper that first meets the largest one thousands of frames in
+//! would carve a block on the frame path; one full run of the graph on each helper sizes its
+//! buffer for every product, before the first frame.
 
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
@@ -18,27 +30,26 @@ use tract_linalg::multithread::Executor;
 use crate::error::{EngineError, GraphKind};
 use crate::memory::{FixedScope, LaneLease};
 
-/// The pool the depth worker runs in, and the fixed-memory lanes of its threads.
+/// The pool the depth worker runs in, and the fixed-memory lane all its threads share.
 pub(crate) struct DepthPool {
     pool: Option<Arc<ThreadPool>>,
     threads: usize,
     /// How many of the pool's threads have ended, for [`Drop`] to wait on.
     exited: Arc<(Mutex<usize>, Condvar)>,
-    /// One per pool thread, released when the engine is dropped.
-    _lanes: Vec<LaneLease>,
+    /// The depth worker's lane, released once the pool's threads have ended.
+    _lane: Option<LaneLease>,
 }
 
 impl DepthPool {
     /// A pool of `threads` (≥ 2) threads, each pinned to `helper_core` until the depth worker
-    /// takes one of them (and pins it to its own core), each in fixed memory when asked.
+    /// takes one of them (and pins it to its own core), all in fixed memory on `lane` (the
+    /// depth worker's) when one is given.
     pub fn new(
         threads: usize,
         helper_core: Option<core_affinity::CoreId>,
-        fixed_memory: bool,
+        lane: Option<LaneLease>,
     ) -> Result<Self, EngineError> {
-        let lanes: Vec<LaneLease> =
-            if fixed_memory { (0..threads).map(|_| LaneLease::acquire()).collect() } else { Vec::new() };
-        let lane_ids: Vec<_> = lanes.iter().map(LaneLease::id).collect();
+        let lane_id = lane.as_ref().map(LaneLease::id);
         let exited = Arc::new((Mutex::new(0usize), Condvar::new()));
         let on_exit = Arc::clone(&exited);
         let pool = ThreadPoolBuilder::new()
@@ -50,7 +61,7 @@ impl DepthPool {
                         log::warn!("depth pool thread {i}: could not pin to core {}", core.id);
                     }
                 }
-                if let Some(&lane) = lane_ids.get(i) {
+                if let Some(lane) = lane_id {
                     // for the thread's whole life: its share of tract's products, and the
                     // per-thread buffers tract keeps for them, come from the arena
                     std::mem::forget(FixedScope::enter_leased(lane));
@@ -71,7 +82,7 @@ impl DepthPool {
         // (`op_profile --threads 2`, docs/latency.md). The setting is tract's, process-wide;
         // single-thread executors never split anything.
         tract_linalg::multithread::set_threading_element_threshold(usize::MAX);
-        Ok(Self { pool: Some(Arc::new(pool)), threads, exited, _lanes: lanes })
+        Ok(Self { pool: Some(Arc::new(pool)), threads, exited, _lane: lane })
     }
 
     /// The pool, for the depth worker to run in.
@@ -83,6 +94,29 @@ impl DepthPool {
     pub fn executor(&self) -> Option<Executor> {
         self.pool.clone().map(Executor::MultiThread)
     }
+}
+
+/// Runs `run` once on every thread of the current pool but this one, one thread at a time;
+/// the first error is returned. Called by the depth worker (a pool thread) during warm-up.
+pub(crate) fn warm_other_threads<R>(run: &mut R) -> Result<(), EngineError>
+where
+    R: FnMut() -> Result<(), EngineError> + Send,
+{
+    let this_thread = rayon::current_thread_index();
+    let run = Mutex::new(run);
+    let first_error = Mutex::new(Ok(()));
+    rayon::broadcast(|ctx| {
+        if Some(ctx.index()) == this_thread {
+            return;
+        }
+        let mut run = run.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let result = run();
+        let mut first = first_error.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if first.is_ok() {
+            *first = result;
+        }
+    });
+    first_error.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 impl Drop for DepthPool {

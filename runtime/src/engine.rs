@@ -8,7 +8,7 @@ use tract_linalg::multithread::{multithread_tract_scope, Executor};
 
 use crate::align::{AlignQuality, DirectAligner};
 use crate::contract::ModelMetadata;
-use crate::depth_pool::DepthPool;
+use crate::depth_pool::{self, DepthPool};
 use crate::error::{EngineError, FrameError, GraphKind};
 use crate::frame::{Frame, Intrinsics};
 use crate::memory::{self, LaneLease, MemoryStats};
@@ -74,10 +74,10 @@ impl EngineConfig {
     }
 }
 
-/// [`EngineConfig::depth_threads`] by default: one, until two threads keep every fixed-memory
-/// guarantee (docs/fixed-memory.md). Two shortened the frame's p50 and p99 by 1–2 ms on the
-/// 2-core target (`latency --depth-threads 2`, docs/latency.md).
-pub const DEFAULT_DEPTH_THREADS: usize = 1;
+/// [`EngineConfig::depth_threads`] by default: two, which shortened the frame's p50 and p99 by
+/// 1–2 ms on the 2-core target against one (`latency --depth-threads 1|2`, docs/latency.md).
+/// Machines with one core get one (the engine never runs more threads than there are cores).
+pub const DEFAULT_DEPTH_THREADS: usize = 2;
 
 /// Where [`Engine::process`] writes depth (metres, row-major). The caller owns the memory.
 #[derive(Debug)]
@@ -208,14 +208,30 @@ struct Graphs {
 
 /// A graph runner is the job its worker runs, with the executor tract splits its products
 /// over (`None`: the worker's thread alone).
-struct GraphJob(GraphRunner, Option<Executor>);
+struct GraphJob {
+    runner: GraphRunner,
+    executor: Option<Executor>,
+    /// On the next run, first run the graph once, alone, on each of the pool's other threads
+    /// (warm-up: `depth_pool::warm_other_threads`).
+    warm_pool_threads: bool,
+}
+
+impl GraphJob {
+    fn new(runner: GraphRunner, executor: Option<Executor>) -> Box<Self> {
+        Box::new(Self { runner, executor, warm_pool_threads: false })
+    }
+}
 
 impl Job for GraphJob {
     fn run(&mut self) -> Result<(), EngineError> {
-        match &self.1 {
+        if std::mem::take(&mut self.warm_pool_threads) && self.executor.is_some() {
+            let runner = &mut self.runner;
+            depth_pool::warm_other_threads(&mut || runner.run())?;
+        }
+        match &self.executor {
             // cloning an executor clones an `Arc`: no allocation
-            Some(executor) => multithread_tract_scope(executor.clone(), || self.0.run()),
-            None => self.0.run(),
+            Some(executor) => multithread_tract_scope(executor.clone(), || self.runner.run()),
+            None => self.runner.run(),
         }
     }
 }
@@ -226,10 +242,11 @@ impl Job for GraphJob {
 pub struct Engine {
     metadata: ModelMetadata,
     depth: Worker<GraphJob>,
-    pose: Worker<GraphJob>,
     /// The depth worker's pool (with `depth_threads > 1`); after `depth`, so that it is
-    /// dropped once the worker's loop has ended.
+    /// dropped once the worker's loop has ended, and before `pose`, so that the depth lane
+    /// it holds is given back before the pose worker's, as the next engine leases them.
     _depth_pool: Option<DepthPool>,
+    pose: Worker<GraphJob>,
     /// Normalised current / previous image at pose resolution, CHW.
     pose_current: Vec<f32>,
     pose_previous: Vec<f32>,
@@ -282,17 +299,18 @@ impl Engine {
             memory::reserve(budget)?;
         }
         let [depth_core, pose_core] = if config.pin_workers { worker_cores() } else { [None, None] };
-        // The workers' lanes of the fixed pool are leased here, on this thread, before the
-        // depth pool's: lanes are handed out again oldest-released first, and an engine gives
-        // them back in this order (depth worker, pose worker, pool), so the next engine's
-        // threads find the blocks their predecessors carved (see memory/mod.rs).
-        let depth_lane = fixed_memory.then(LaneLease::acquire);
+        // The workers' lanes of the fixed pool are leased here, on this thread: lanes are
+        // handed out again oldest-released first, and an engine gives them back in this order
+        // (depth, pose), so the next engine's threads find the blocks their predecessors
+        // carved (see memory/mod.rs). With a depth pool, the depth lane is the pool's: every
+        // thread of it allocates there (depth_pool.rs).
+        let mut depth_lane = fixed_memory.then(LaneLease::acquire);
         let pose_lane = fixed_memory.then(LaneLease::acquire);
         // never more threads than the machine has cores
         let depth_threads = config.depth_threads.min(std::thread::available_parallelism().map_or(1, |n| n.get()));
         let depth_pool =
-            (depth_threads > 1).then(|| DepthPool::new(depth_threads, pose_core, fixed_memory)).transpose()?;
-        let depth_job = Box::new(GraphJob(depth_runner, depth_pool.as_ref().and_then(DepthPool::executor)));
+            (depth_threads > 1).then(|| DepthPool::new(depth_threads, pose_core, depth_lane.take())).transpose()?;
+        let depth_job = GraphJob::new(depth_runner, depth_pool.as_ref().and_then(DepthPool::executor));
         let depth = Worker::spawn(
             GraphKind::Depth,
             depth_core,
@@ -300,7 +318,7 @@ impl Engine {
             depth_job,
             depth_pool.as_ref().and_then(DepthPool::pool),
         )?;
-        let pose = Worker::spawn(GraphKind::Pose, pose_core, pose_lane, Box::new(GraphJob(pose_runner, None)), None)?;
+        let pose = Worker::spawn(GraphKind::Pose, pose_core, pose_lane, GraphJob::new(pose_runner, None), None)?;
         let (pw, ph) = pose_graph.metadata.pose_size;
         let pose_len = 3 * pw as usize * ph as usize;
         let metadata = depth_graph.metadata;
@@ -349,13 +367,15 @@ impl Engine {
     /// Runs both graphs `frames` times on their current (blank) inputs, so tract's caches
     /// and the pool's blocks exist before the first real frame. The first run is one graph
     /// after the other: each worker carves its blocks without the other interleaving, so the
-    /// arena's layout (and its high-water mark) is the same on every run of the program. The
-    /// others run concurrently, as in [`Engine::process`]. Fails if the arena cannot hold a
-    /// frame.
+    /// arena's layout (and its high-water mark) is the same on every run of the program; with
+    /// a depth pool, that first depth run is preceded by one on each of the pool's other
+    /// threads (`depth_pool.rs`). The others run concurrently, as in [`Engine::process`].
+    /// Fails if the arena cannot hold a frame.
     fn warm_up(&mut self, frames: u32) -> Result<(), EngineError> {
         let overflows = memory::overflow_count();
         for k in 0..frames {
             if k == 0 {
+                self.depth.job_mut()?.warm_pool_threads = true;
                 self.depth.start()?;
                 self.depth.finish()?;
                 self.pose.start()?;
@@ -572,13 +592,13 @@ impl Engine {
         let pose_from_depth = preprocess::pose_input_from_depth_input(sw, sh, dw, dh, pw, ph);
         let pose_current = &mut self.pose_current;
         let depth = self.depth.job_mut().and_then(|job| {
-            job.0.with_input_mut(0, |rgb| {
+            job.runner.with_input_mut(0, |rgb| {
                 preprocess::rgb_to_normalised_chw(&frame.rgb, dw, dh, rgb);
                 if pose_from_depth {
                     preprocess::halve_chw(rgb, dw, dh, 3, pose_current);
                 }
             })?;
-            model_valid_depth_px = job.0.with_input_mut(1, |sparse| {
+            model_valid_depth_px = job.runner.with_input_mut(1, |sparse| {
                 preprocess::sparse_depth_to_input(&frame.depth, dw, dh, input_scale, sparse)
             })?;
             Ok(())
@@ -591,7 +611,7 @@ impl Engine {
         let (current, previous) = (&self.pose_current, &self.pose_previous);
         let filled = admission.use_previous.then(|| {
             self.pose.job_mut().and_then(|job| {
-                job.0.with_input_mut(0, |frames| {
+                job.runner.with_input_mut(0, |frames| {
                     // channels 0–2: current (target) image, 3–5: previous (source) image
                     let (cur, prev) = frames.split_at_mut(current.len().min(frames.len()));
                     copy_prefix(cur, current);
@@ -612,7 +632,7 @@ impl Engine {
         let Some(started) = started else { return Ok(None) };
         let (elapsed, counters) = started.and_then(|()| self.pose.finish())?;
         let mut vec6 = [0.0f32; 6];
-        for (dst, src) in vec6.iter_mut().zip(self.pose.job_mut()?.0.output()) {
+        for (dst, src) in vec6.iter_mut().zip(self.pose.job_mut()?.runner.output()) {
             *dst = *src;
         }
         if !vec6.iter().all(|v| v.is_finite()) {
@@ -685,7 +705,7 @@ impl Engine {
     /// gets this frame's depth, staged for the next frame, not yet committed.
     fn depth_out(&mut self, frame: &Frame<'_>, out: &mut DepthOut<'_>) -> Result<(), EngineError> {
         let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
-        let depth = self.depth.job_mut()?.0.output();
+        let depth = self.depth.job_mut()?.runner.output();
         for (dst, src) in out.model_res.iter_mut().zip(depth) {
             *dst = *src;
         }

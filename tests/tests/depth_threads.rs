@@ -1,7 +1,8 @@
 //! Both cores for the depth graph (`EngineConfig::depth_threads`, docs/design.md §3): on the
 //! shipped model, whose convolutions are large enough for tract to split, an engine with a
 //! two-thread depth pool gives the single-thread engine's depth and pose, and its frames make
-//! no call into the system allocator (design §8) — the pool's second thread included.
+//! no call into the system allocator (design §8) — the pool's second thread included — and
+//! carve no block in the fixed arena after warm-up.
 
 use dfinenet_runtime::memory::{CountingAllocator, FixedMemory};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Frame, ModelSource};
@@ -28,6 +29,7 @@ fn main() {
     let (mut one, mut two) = (engine(1), engine(2));
     let (mut depth_one, mut depth_two) = (vec![0.0f32; n], vec![0.0f32; n]);
 
+    let carved_before = two.memory_stats().high_water_bytes;
     CountingAllocator::arm();
     let mut worst = 0.0f32;
     for k in 0..FRAMES {
@@ -48,6 +50,10 @@ fn main() {
     assert_eq!(counts.allocs, 0, "the frame path called the system allocator");
     assert_eq!(counts.frees, 0, "the frame path freed into the system allocator");
     assert!(worst <= 1e-5, "two depth threads changed the depth by {worst} m");
-    assert_eq!(two.memory_stats().overflow_allocations, 0);
+    let after = two.memory_stats();
+    assert_eq!(after.overflow_allocations, 0);
+    // the pool's second thread computes its share of every product from the first frame on:
+    // its kernels' scratch was sized at warm-up, so no frame carves a new block
+    assert_eq!(after.high_water_bytes, carved_before, "the arena grew after warm-up");
     println!("depth_threads: ok");
 }

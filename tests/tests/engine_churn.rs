@@ -6,9 +6,11 @@
 //! the fifth engine failed its warm-up with "fixed memory exhausted".
 //! Also: a larger budget after the first reservation is refused with what to do instead.
 //!
-//! That holds with one depth thread (the default). With two (docs/design.md §3), each engine
-//! still leaves about 4.5 KiB carved in the arena that no later engine reuses — a known defect,
-//! not yet traced (docs/fixed-memory.md); the second phase bounds it, so it cannot grow.
+//! The same with two depth threads (docs/design.md §3), where the mark may rise during the
+//! first engines: crossbeam-epoch (under rayon's deques) frees each pool thread's record some
+//! engines after the thread ended, so a bounded backlog of them is alive at any time
+//! (measured: the mark settled by the 26th engine). Before the whole pool shared the depth
+//! worker's lane, each engine left about 4.5 KiB carved that no later one reused.
 
 use dfinenet_runtime::memory::{CountingAllocator, FixedMemory, MemoryError, MemoryStats};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, EngineError, Frame};
@@ -20,20 +22,21 @@ static ALLOC: FixedMemory<CountingAllocator> = FixedMemory::new(CountingAllocato
 const CYCLES: u64 = 1_000;
 const FRAMES_PER_ENGINE: u64 = 3;
 
-/// Arena growth per rebuilt engine allowed with two depth threads (measured: about 4.5 KiB).
-const TWO_THREAD_GROWTH_PER_ENGINE: usize = 8 * 1024;
-const TWO_THREAD_CYCLES: u64 = 200;
+const TWO_THREAD_CYCLES: u64 = 300;
+/// With two depth threads, the mark is compared from this engine on.
+const TWO_THREAD_SETTLED: u64 = 100;
 
-/// `cycles` engines built, run and dropped; the pool's stats after the second and the last,
-/// and the last engine's depth.
+/// `cycles` engines built, run and dropped; the pool's stats after engine `settled` and the
+/// last, and the last engine's depth.
 fn churn(
     reference: &Reference,
     depth_threads: usize,
     cycles: u64,
+    settled: u64,
     ts: &mut u64,
 ) -> (MemoryStats, MemoryStats, Vec<f32>) {
     let mut depth = vec![0.0f32; (reference.width * reference.height) as usize];
-    let mut after_second = None;
+    let mut after_settled = None;
     for cycle in 0..cycles {
         let config = EngineConfig { depth_threads, ..fixture_config() };
         let mut engine = Engine::new(config).unwrap_or_else(|e| panic!("cycle {cycle}: engine: {e}"));
@@ -49,21 +52,21 @@ fn churn(
         assert_eq!((counts.allocs, counts.frees), (0, 0), "cycle {cycle}: the frame path used the system allocator");
         let stats = engine.memory_stats();
         assert_eq!(stats.overflow_allocations, 0, "cycle {cycle}: {stats:?}");
-        if cycle == 1 {
-            after_second = Some(stats);
+        if cycle + 1 == settled {
+            after_settled = Some(stats);
         }
-        if cycle == 0 || cycle == 1 || cycle + 1 == cycles {
+        if cycle == 0 || cycle + 1 == settled || cycle + 1 == cycles {
             println!("{depth_threads} depth thread(s), after cycle {}: {stats:?}", cycle + 1);
         }
         drop(engine);
     }
-    (after_second.unwrap(), dfinenet_runtime::memory::stats(), depth)
+    (after_settled.unwrap(), dfinenet_runtime::memory::stats(), depth)
 }
 
 fn main() {
     let reference = Reference::load();
     let mut ts = 1_000_000u64;
-    let (second, last, depth) = churn(&reference, 1, CYCLES, &mut ts);
+    let (second, last, depth) = churn(&reference, 1, CYCLES, 2, &mut ts);
     assert_eq!(second.high_water_bytes, last.high_water_bytes, "the arena grew with engine churn");
     let diff = depth.iter().zip(&reference.frames[0].expected_depth_m).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
     assert!(diff < reference.tolerance, "the last engine's depth differs from onnxruntime by {diff}");
@@ -81,9 +84,14 @@ fn main() {
     }
     println!("engine_churn: ok ({CYCLES} engines, high-water {} bytes)", last.high_water_bytes);
 
-    let (second, last, _) = churn(&reference, 2, TWO_THREAD_CYCLES, &mut ts);
-    let per_engine = (last.high_water_bytes - second.high_water_bytes) / (TWO_THREAD_CYCLES as usize - 2);
-    println!("two depth threads: the arena grew by {per_engine} bytes per engine");
-    assert!(per_engine <= TWO_THREAD_GROWTH_PER_ENGINE, "two depth threads: {per_engine} bytes per engine");
+    let (settled, last, _) = churn(&reference, 2, TWO_THREAD_CYCLES, TWO_THREAD_SETTLED, &mut ts);
+    assert_eq!(
+        settled.high_water_bytes, last.high_water_bytes,
+        "two depth threads: the arena grew between engine {TWO_THREAD_SETTLED} and {TWO_THREAD_CYCLES}"
+    );
     assert_eq!(last.overflow_allocations, 0);
+    println!(
+        "engine_churn: ok with two depth threads ({TWO_THREAD_CYCLES} engines, high-water {} bytes)",
+        last.high_water_bytes
+    );
 }
