@@ -88,6 +88,12 @@
 #define DFN_DEFAULT_PIN_WORKERS 1
 
 /**
+ * Default `dfn_config.depth_threads`: tract splits the depth graph's matrix products over both
+ * cores (docs/design.md §3, "Both cores for the depth graph").
+ */
+#define DFN_DEFAULT_DEPTH_THREADS 2
+
+/**
  * Default `dfn_config.require_valid_depth`: frames without a valid depth sample are refused.
  */
 #define DFN_DEFAULT_REQUIRE_VALID_DEPTH 1
@@ -552,9 +558,15 @@ typedef struct dfn_config {
    */
   uint8_t require_valid_depth;
   /**
+   * Threads for the depth graph (default `DFN_DEFAULT_DEPTH_THREADS`, 2; 0 also means the
+   * default): 1 runs it on the depth worker alone; more let tract split its matrix products
+   * over that many threads, never more than the machine has cores.
+   */
+  uint8_t depth_threads;
+  /**
    * Reserved, zero.
    */
-  uint8_t reserved[6];
+  uint8_t reserved[5];
 } dfn_config;
 
 /**
@@ -1064,7 +1076,8 @@ dfn_status dfn_client_last_error(const struct dfn_client *client,
 
 /**
  * Fills `config` with defaults: ABI fields set, no model sources, workers pinned, 1 s gap
- * limit, valid depth required, `DFN_DEFAULT_MEMORY_BUDGET` of fixed memory.
+ * limit, valid depth required, `DFN_DEFAULT_MEMORY_BUDGET` of fixed memory,
+ * `DFN_DEFAULT_DEPTH_THREADS` threads for the depth graph.
  *
  * # Safety
  * `config` is NULL or points to writable memory for one `dfn_config`.

@@ -23,5 +23,8 @@ pub const DFN_DEFAULT_MEMORY_BUDGET: u64 = 67_108_864;
 pub const DFN_DEFAULT_MAX_FRAME_GAP_US: u64 = 1_000_000;
 /// Default `dfn_config.pin_workers`: the depth and pose workers pinned to the first two cores.
 pub const DFN_DEFAULT_PIN_WORKERS: u8 = 1;
+/// Default `dfn_config.depth_threads`: tract splits the depth graph's matrix products over both
+/// cores (docs/design.md §3, "Both cores for the depth graph").
+pub const DFN_DEFAULT_DEPTH_THREADS: u8 = 2;
 /// Default `dfn_config.require_valid_depth`: frames without a valid depth sample are refused.
 pub const DFN_DEFAULT_REQUIRE_VALID_DEPTH: u8 = 1;

@@ -47,7 +47,8 @@ unsafe fn with_engine(engine: *mut dfn_engine, body: impl FnOnce(&mut dfn_engine
 }
 
 /// Fills `config` with defaults: ABI fields set, no model sources, workers pinned, 1 s gap
-/// limit, valid depth required, `DFN_DEFAULT_MEMORY_BUDGET` of fixed memory.
+/// limit, valid depth required, `DFN_DEFAULT_MEMORY_BUDGET` of fixed memory,
+/// `DFN_DEFAULT_DEPTH_THREADS` threads for the depth graph.
 ///
 /// # Safety
 /// `config` is NULL or points to writable memory for one `dfn_config`.
@@ -74,7 +75,8 @@ pub unsafe extern "C" fn dfn_config_init(config: *mut dfn_config) -> dfn_status 
         memory_budget_bytes: DFN_DEFAULT_MEMORY_BUDGET,
         pin_workers: DFN_DEFAULT_PIN_WORKERS,
         require_valid_depth: DFN_DEFAULT_REQUIRE_VALID_DEPTH,
-        reserved: [0; 6],
+        depth_threads: DFN_DEFAULT_DEPTH_THREADS,
+        reserved: [0; 5],
     };
     // Guarded like every other entry point, although nothing here can panic.
     catch_unwind(|| {
@@ -148,6 +150,9 @@ pub unsafe extern "C" fn dfn_engine_new(
             let mut config = EngineConfig::new(depth, pose);
             config.pin_workers = c.pin_workers == 1;
             config.require_valid_depth = c.require_valid_depth == 1;
+            if c.depth_threads > 0 {
+                config.depth_threads = usize::from(c.depth_threads);
+            }
             config.max_frame_gap_us = (c.max_frame_gap_us > 0).then_some(c.max_frame_gap_us);
             config.memory_budget_bytes = match usize::try_from(c.memory_budget_bytes) {
                 Ok(0) => None,
@@ -415,6 +420,32 @@ mod tests {
 
     fn fixture(name: &str) -> std::ffi::CString {
         std::ffi::CString::new(dfinenet_test_support::model(name).to_str().unwrap()).unwrap()
+    }
+
+    #[test]
+    fn depth_threads_come_from_the_config_and_zero_means_the_default() {
+        let (d, p) = (fixture("depth.onnx"), fixture("pose.onnx"));
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let default = usize::from(DFN_DEFAULT_DEPTH_THREADS).min(cores);
+        for (asked, expected) in [(None, default), (Some(0), default), (Some(1), 1), (Some(255), cores)] {
+            let mut config = std::mem::MaybeUninit::<dfn_config>::uninit();
+            unsafe {
+                assert_eq!(dfn_config_init(config.as_mut_ptr()), DFN_STATUS_OK);
+                let mut config = config.assume_init();
+                assert_eq!(config.depth_threads, DFN_DEFAULT_DEPTH_THREADS);
+                config.depth_model_path = d.as_ptr();
+                config.pose_model_path = p.as_ptr();
+                config.pin_workers = 0;
+                config.memory_budget_bytes = 0;
+                if let Some(n) = asked {
+                    config.depth_threads = n;
+                }
+                let mut engine = std::ptr::null_mut();
+                assert_eq!(dfn_engine_new(&config, &mut engine, std::ptr::null_mut(), 0), DFN_STATUS_OK);
+                assert_eq!((*engine).engine.depth_threads(), expected, "asked for {asked:?}");
+                dfn_engine_free(engine);
+            }
+        }
     }
 
     #[test]

@@ -33,8 +33,12 @@ pub struct dfn_config {
     pub pin_workers: u8,
     /// 1: refuse frames without valid depth (default); 0: run them on RGB alone, flagged.
     pub require_valid_depth: u8,
+    /// Threads for the depth graph (default `DFN_DEFAULT_DEPTH_THREADS`, 2; 0 also means the
+    /// default): 1 runs it on the depth worker alone; more let tract split its matrix products
+    /// over that many threads, never more than the machine has cores.
+    pub depth_threads: u8,
     /// Reserved, zero.
-    pub reserved: [u8; 6],
+    pub reserved: [u8; 5],
 }
 
 /// The fixed-memory pool's footprint (one pool per process, shared by every engine).

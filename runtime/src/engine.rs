@@ -77,7 +77,7 @@ impl EngineConfig {
 /// [`EngineConfig::depth_threads`] by default: two, which shortened the frame's p50 and p99 by
 /// 1–2 ms on the 2-core target against one (`latency --depth-threads 1|2`, docs/latency.md).
 /// Machines with one core get one (the engine never runs more threads than there are cores).
-pub const DEFAULT_DEPTH_THREADS: usize = 2;
+pub const DEFAULT_DEPTH_THREADS: usize = abi::DFN_DEFAULT_DEPTH_THREADS as usize;
 
 /// Where [`Engine::process`] writes depth (metres, row-major). The caller owns the memory.
 #[derive(Debug)]
@@ -246,6 +246,8 @@ pub struct Engine {
     /// dropped once the worker's loop has ended, and before `pose`, so that the depth lane
     /// it holds is given back before the pose worker's, as the next engine leases them.
     _depth_pool: Option<DepthPool>,
+    /// Threads the depth graph runs on (the config's, at most the machine's cores).
+    depth_threads: usize,
     pose: Worker<GraphJob>,
     /// Normalised current / previous image at pose resolution, CHW.
     pose_current: Vec<f32>,
@@ -324,9 +326,10 @@ impl Engine {
         let metadata = depth_graph.metadata;
         let (dw, dh) = metadata.depth_size;
         log::info!(
-            "engine ready: depth {}x{}, pose {}x{}, input_scale {}, trained on: {}",
+            "engine ready: depth {}x{} on {} thread(s), pose {}x{}, input_scale {}, trained on: {}",
             metadata.depth_size.0,
             metadata.depth_size.1,
+            depth_threads.max(1),
             pw,
             ph,
             metadata.input_scale,
@@ -337,6 +340,7 @@ impl Engine {
             depth,
             pose,
             _depth_pool: depth_pool,
+            depth_threads: depth_threads.max(1),
             pose_current: vec![0.0; pose_len],
             pose_previous: vec![0.0; pose_len],
             has_previous: false,
@@ -411,6 +415,12 @@ impl Engine {
     /// Real time: no allocation, bounded.
     pub fn memory_stats(&self) -> MemoryStats {
         memory::stats()
+    }
+
+    /// Threads the depth graph runs on: [`EngineConfig::depth_threads`], at most the number of
+    /// cores the machine has, at least one.
+    pub fn depth_threads(&self) -> usize {
+        self.depth_threads
     }
 
     /// Depth output resolution (W, H).

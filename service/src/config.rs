@@ -26,6 +26,9 @@ pub struct ServiceConfig {
     pub max_result_subscribers: usize,
     /// Pin the engine's depth and pose workers to the first two cores.
     pub pin_workers: bool,
+    /// Threads for the depth graph (1: the depth worker alone; 2: tract splits its matrix
+    /// products over both cores, the default).
+    pub depth_threads: usize,
     /// Pin the service loop to this core (none: not pinned).
     pub service_cpu: Option<usize>,
     /// SCHED_FIFO priority 1–99 for the service loop (none: normal scheduling; needs
@@ -56,6 +59,7 @@ impl Default for ServiceConfig {
             max_clients: Capacity::default().max_clients,
             max_result_subscribers: Capacity::default().max_result_subscribers,
             pin_workers: dfinenet_abi::DFN_DEFAULT_PIN_WORKERS != 0,
+            depth_threads: usize::from(dfinenet_abi::DFN_DEFAULT_DEPTH_THREADS),
             service_cpu: None,
             realtime_priority: None,
             latency_budget_ms: 40.0,

@@ -43,6 +43,9 @@ struct Args {
     /// Do not pin the engine's two workers.
     #[arg(long)]
     no_pin: bool,
+    /// Threads for the depth graph (1: the depth worker alone; default 2, both cores).
+    #[arg(long)]
+    depth_threads: Option<usize>,
     /// Pin the service loop to this core.
     #[arg(long)]
     cpu: Option<usize>,
@@ -91,6 +94,9 @@ fn effective_config(args: &Args) -> Result<ServiceConfig, ConfigError> {
     }
     if args.no_pin {
         c.pin_workers = false;
+    }
+    if let Some(v) = args.depth_threads {
+        c.depth_threads = v;
     }
     if args.cpu.is_some() {
         c.service_cpu = args.cpu;

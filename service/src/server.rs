@@ -94,6 +94,7 @@ impl Server {
     pub fn new(config: &ServiceConfig, models: (ModelSource, ModelSource)) -> Result<Self, ServerError> {
         let mut engine_config = EngineConfig::new(models.0, models.1);
         engine_config.pin_workers = config.pin_workers;
+        engine_config.depth_threads = config.depth_threads.max(1);
         engine_config.require_valid_depth = config.require_valid_depth;
         engine_config.max_frame_gap_us = (config.max_frame_gap_ms > 0).then_some(config.max_frame_gap_ms * 1_000);
         engine_config.memory_budget_bytes = (config.memory_budget_mib > 0).then_some(config.memory_budget_mib << 20);
