@@ -10,10 +10,16 @@
 //! product whenever that core is free of the pose graph and the pose refinement.
 //!
 //! Why one lane for the whole pool (docs/fixed-memory.md): a freed block joins the freeing
-//! thread's lane, and the pool's threads free each other's blocks — crossbeam-epoch, under
-//! rayon's deques, registers a record for every thread and frees it later from whichever
-//! thread collects. With a lane per thread those records drifted to a lane that never asks
-//! for them again, and every engine built carved them anew. On one lane they are reused.
+//! thread's lane, and the pool's threads free each other's blocks. With a lane per thread,
+//! rebuilt engines left blocks on lanes that never asked for them again.
+//!
+//! Why a dropped engine's pool is kept for the next one: rayon's deques reclaim memory through
+//! crossbeam-epoch, which keeps a record for every thread that ever used them and frees it some
+//! time after the thread ended, from whichever thread collects next. New threads for every
+//! engine therefore left a backlog of those records in the arena whose size depended on timing
+//! (the churn test's mark rose by 12 KiB more on a busy machine). The process keeps one idle
+//! pool, its threads asleep, and the next engine that asks for the same pool takes it: engine
+//! churn then starts no thread at all.
 //!
 //! Why the helpers run the graph once at warm-up ([`warm_other_threads`]): each thread keeps
 //! a scratch buffer for tract's product kernels that grows to the largest product it has
@@ -21,7 +27,7 @@
 //! would carve a block on the frame path; one full run of the graph on each helper sizes its
 //! buffer for every product, before the first frame.
 
-use std::sync::{Arc, Condvar, Mutex};
+use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::Duration;
 
 use rayon::{ThreadPool, ThreadPoolBuilder};
@@ -30,30 +36,93 @@ use tract_linalg::multithread::Executor;
 use crate::error::{EngineError, GraphKind};
 use crate::memory::{FixedScope, LaneLease};
 
-/// The pool the depth worker runs in, and the fixed-memory lane all its threads share.
-pub(crate) struct DepthPool {
-    pool: Option<Arc<ThreadPool>>,
+/// What a pool is built for; a kept pool serves only an engine that asks for the same.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Shape {
     threads: usize,
-    /// How many of the pool's threads have ended, for [`Drop`] to wait on.
+    helper_core: Option<core_affinity::CoreId>,
+    fixed_memory: bool,
+}
+
+/// The threads of a pool and the fixed-memory lane they all share.
+struct PoolThreads {
+    shape: Shape,
+    pool: Arc<ThreadPool>,
+    /// How many of the pool's threads have ended, for [`PoolThreads::shut_down`] to wait on.
     exited: Arc<(Mutex<usize>, Condvar)>,
-    /// The depth worker's lane, released once the pool's threads have ended.
+    /// The lane every thread of the pool allocates on; released once they have ended.
     _lane: Option<LaneLease>,
+}
+
+/// The pool of the last engine dropped, idle, for the next engine of the same shape.
+static KEPT: Mutex<Option<PoolThreads>> = Mutex::new(None);
+
+/// The pool the depth worker runs in.
+pub(crate) struct DepthPool {
+    threads: Option<PoolThreads>,
 }
 
 impl DepthPool {
     /// A pool of `threads` (≥ 2) threads, each pinned to `helper_core` until the depth worker
-    /// takes one of them (and pins it to its own core), all in fixed memory on `lane` (the
-    /// depth worker's) when one is given.
+    /// takes one of them (and pins it to its own core), all in fixed memory on one lane of
+    /// their own when asked: the pool a dropped engine left, if it has this shape, else new.
     pub fn new(
         threads: usize,
         helper_core: Option<core_affinity::CoreId>,
-        lane: Option<LaneLease>,
+        fixed_memory: bool,
     ) -> Result<Self, EngineError> {
+        let shape = Shape { threads, helper_core, fixed_memory };
+        let kept = KEPT.lock().unwrap_or_else(PoisonError::into_inner).take();
+        let pool = match kept {
+            Some(kept) if kept.shape == shape => {
+                // the depth worker pinned one of them to its own core: all back to the helpers'
+                if let Some(core) = helper_core {
+                    kept.pool.broadcast(|_| core_affinity::set_for_current(core));
+                }
+                kept
+            }
+            other => {
+                if let Some(other) = other {
+                    other.shut_down();
+                }
+                PoolThreads::spawn(shape)?
+            }
+        };
+        Ok(Self { threads: Some(pool) })
+    }
+
+    /// The pool, for the depth worker to run in.
+    pub fn pool(&self) -> Option<Arc<ThreadPool>> {
+        self.threads.as_ref().map(|t| Arc::clone(&t.pool))
+    }
+
+    /// What tract runs its products on, inside [`tract_linalg::multithread::multithread_tract_scope`].
+    pub fn executor(&self) -> Option<Executor> {
+        self.pool().map(Executor::MultiThread)
+    }
+}
+
+impl Drop for DepthPool {
+    /// Keeps the pool for the next engine (the depth worker's loop has ended: the pool is
+    /// idle); a pool kept before is ended instead.
+    fn drop(&mut self) {
+        let Some(threads) = self.threads.take() else { return };
+        let previous = KEPT.lock().unwrap_or_else(PoisonError::into_inner).replace(threads);
+        if let Some(previous) = previous {
+            previous.shut_down();
+        }
+    }
+}
+
+impl PoolThreads {
+    fn spawn(shape: Shape) -> Result<Self, EngineError> {
+        let lane = shape.fixed_memory.then(LaneLease::acquire);
         let lane_id = lane.as_ref().map(LaneLease::id);
         let exited = Arc::new((Mutex::new(0usize), Condvar::new()));
         let on_exit = Arc::clone(&exited);
+        let helper_core = shape.helper_core;
         let pool = ThreadPoolBuilder::new()
-            .num_threads(threads)
+            .num_threads(shape.threads)
             .thread_name(|i| format!("dfn-depth-{i}"))
             .start_handler(move |i| {
                 if let Some(core) = helper_core {
@@ -69,7 +138,7 @@ impl DepthPool {
             })
             .exit_handler(move |_| {
                 let (count, ended) = &*on_exit;
-                *count.lock().unwrap_or_else(std::sync::PoisonError::into_inner) += 1;
+                *count.lock().unwrap_or_else(PoisonError::into_inner) += 1;
                 ended.notify_all();
             })
             .build()
@@ -82,17 +151,19 @@ impl DepthPool {
         // (`op_profile --threads 2`, docs/latency.md). The setting is tract's, process-wide;
         // single-thread executors never split anything.
         tract_linalg::multithread::set_threading_element_threshold(usize::MAX);
-        Ok(Self { pool: Some(Arc::new(pool)), threads, exited, _lane: lane })
+        Ok(Self { shape, pool: Arc::new(pool), exited, _lane: lane })
     }
 
-    /// The pool, for the depth worker to run in.
-    pub fn pool(&self) -> Option<Arc<ThreadPool>> {
-        self.pool.clone()
-    }
-
-    /// What tract runs its products on, inside [`tract_linalg::multithread::multithread_tract_scope`].
-    pub fn executor(&self) -> Option<Executor> {
-        self.pool.clone().map(Executor::MultiThread)
+    /// Ends the threads, waiting (at most a second) for them before their lane is given back.
+    fn shut_down(self) {
+        let Self { shape, pool, exited, _lane } = self;
+        drop(pool); // the last reference: rayon tells the threads to end
+        let (count, ended) = &*exited;
+        let guard = count.lock().unwrap_or_else(PoisonError::into_inner);
+        let waited = ended.wait_timeout_while(guard, Duration::from_secs(1), |n| *n < shape.threads);
+        if waited.map_or(true, |(_, timeout)| timeout.timed_out()) {
+            log::warn!("depth pool: its threads did not end within a second");
+        }
     }
 }
 
@@ -117,18 +188,4 @@ where
         }
     });
     first_error.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner)
-}
-
-impl Drop for DepthPool {
-    /// Waits (at most a second) for the pool's threads to end before their lanes are given
-    /// back: when an engine's drop returns, no thread of it still runs or holds blocks.
-    fn drop(&mut self) {
-        drop(self.pool.take()); // the last reference: rayon tells the threads to end
-        let (count, ended) = &*self.exited;
-        let guard = count.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-        let waited = ended.wait_timeout_while(guard, Duration::from_secs(1), |n| *n < self.threads);
-        if waited.map_or(true, |(_, timeout)| timeout.timed_out()) {
-            log::warn!("depth pool: its threads did not end within a second");
-        }
-    }
 }

@@ -243,8 +243,7 @@ pub struct Engine {
     metadata: ModelMetadata,
     depth: Worker<GraphJob>,
     /// The depth worker's pool (with `depth_threads > 1`); after `depth`, so that it is
-    /// dropped once the worker's loop has ended, and before `pose`, so that the depth lane
-    /// it holds is given back before the pose worker's, as the next engine leases them.
+    /// dropped (kept for the next engine) once the worker's loop has ended.
     _depth_pool: Option<DepthPool>,
     /// Threads the depth graph runs on (the config's, at most the machine's cores).
     depth_threads: usize,
@@ -301,17 +300,18 @@ impl Engine {
             memory::reserve(budget)?;
         }
         let [depth_core, pose_core] = if config.pin_workers { worker_cores() } else { [None, None] };
+        // never more threads than the machine has cores
+        let depth_threads = config.depth_threads.min(std::thread::available_parallelism().map_or(1, |n| n.get()));
+        // With a depth pool, the depth worker runs on the pool's lane (depth_pool.rs); the
+        // pool is the one the last engine left, when it has the same shape.
+        let depth_pool =
+            (depth_threads > 1).then(|| DepthPool::new(depth_threads, pose_core, fixed_memory)).transpose()?;
         // The workers' lanes of the fixed pool are leased here, on this thread: lanes are
         // handed out again oldest-released first, and an engine gives them back in this order
         // (depth, pose), so the next engine's threads find the blocks their predecessors
-        // carved (see memory/mod.rs). With a depth pool, the depth lane is the pool's: every
-        // thread of it allocates there (depth_pool.rs).
-        let mut depth_lane = fixed_memory.then(LaneLease::acquire);
+        // carved (see memory/mod.rs).
+        let depth_lane = (fixed_memory && depth_pool.is_none()).then(LaneLease::acquire);
         let pose_lane = fixed_memory.then(LaneLease::acquire);
-        // never more threads than the machine has cores
-        let depth_threads = config.depth_threads.min(std::thread::available_parallelism().map_or(1, |n| n.get()));
-        let depth_pool =
-            (depth_threads > 1).then(|| DepthPool::new(depth_threads, pose_core, depth_lane.take())).transpose()?;
         let depth_job = GraphJob::new(depth_runner, depth_pool.as_ref().and_then(DepthPool::executor));
         let depth = Worker::spawn(
             GraphKind::Depth,
@@ -588,8 +588,10 @@ impl Engine {
         Ok(Admission { flags, use_previous, valid_depth_px, rejected_depth_px })
     }
 
-    /// Phase 2: the depth graph's inputs, then the depth worker started; the pose inputs are
-    /// prepared while it runs, then the pose worker started (when there is a previous frame).
+    /// Phase 2: both graphs' inputs, then the depth worker started, then the pose worker (when
+    /// there is a previous frame). Every input is ready before either worker starts: once the
+    /// depth graph runs, its pool has both cores, and preparing the pose inputs after that
+    /// start left this thread waiting for a core (docs/latency.md, "Our stages").
     /// The pose image is the 2×2 mean of the depth graph's RGB when that is exactly twice its
     /// size (`preprocess::pose_input_from_depth_input`), else resampled from the frame.
     /// Failures are kept, not returned: whatever started must be joined first.
@@ -613,7 +615,6 @@ impl Engine {
             })?;
             Ok(())
         });
-        let depth = depth.and_then(|()| self.depth.start());
 
         if !pose_from_depth {
             preprocess::rgb_to_normalised_chw(&frame.rgb, pw, ph, &mut self.pose_current);
@@ -629,9 +630,10 @@ impl Engine {
                 })
             })
         });
-        // Our stages end here: starting the pose worker can hand this core to it before this
-        // thread runs again, which is waiting, not preprocessing.
+        // Our stages end here: starting a worker can hand this core to it before this thread
+        // runs again, which is waiting, not preprocessing.
         let inputs_ready = Instant::now();
+        let depth = depth.and_then(|()| self.depth.start());
         let pose = filled.map(|filled| filled.and_then(|()| self.pose.start()));
         Started { depth, pose, model_valid_depth_px, inputs_ready }
     }

@@ -6,11 +6,11 @@
 //! the fifth engine failed its warm-up with "fixed memory exhausted".
 //! Also: a larger budget after the first reservation is refused with what to do instead.
 //!
-//! The same with two depth threads (docs/design.md §3), where the mark may rise during the
-//! first engines: crossbeam-epoch (under rayon's deques) frees each pool thread's record some
-//! engines after the thread ended, so a bounded backlog of them is alive at any time
-//! (measured: the mark settled by the 26th engine). Before the whole pool shared the depth
-//! worker's lane, each engine left about 4.5 KiB carved that no later one reused.
+//! The same with two depth threads (docs/design.md §3), where the engines take turns with one
+//! depth pool: a dropped engine leaves its pool idle for the next (runtime/src/depth_pool.rs).
+//! When every engine started a pool of its own, crossbeam-epoch's records of the ended threads
+//! (freed some engines later) kept a timing-dependent share of the arena: the mark rose during
+//! the first engines and, on a busy machine, again after the hundredth.
 
 use dfinenet_runtime::memory::{CountingAllocator, FixedMemory, MemoryError, MemoryStats};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, EngineError, Frame};
@@ -23,8 +23,8 @@ const CYCLES: u64 = 1_000;
 const FRAMES_PER_ENGINE: u64 = 3;
 
 const TWO_THREAD_CYCLES: u64 = 300;
-/// With two depth threads, the mark is compared from this engine on.
-const TWO_THREAD_SETTLED: u64 = 100;
+/// With two depth threads, the mark is compared from this engine on (the first makes the pool).
+const TWO_THREAD_SETTLED: u64 = 1;
 
 /// `cycles` engines built, run and dropped; the pool's stats after engine `settled` and the
 /// last, and the last engine's depth.
