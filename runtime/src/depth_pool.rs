@@ -25,7 +25,8 @@
 //! a scratch buffer for tract's product kernels that grows to the largest product it has
 //! computed a tile of. A helper that first meets the largest one thousands of frames in
 //! would carve a block on the frame path; one full run of the graph on each helper sizes its
-//! buffer for every product, before the first frame.
+//! buffer for every product, before the first frame. On a kept pool too: the next engine's
+//! graph may have larger products than the last one's.
 
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::Duration;
@@ -89,6 +90,11 @@ impl DepthPool {
             }
         };
         Ok(Self { threads: Some(pool) })
+    }
+
+    /// How many threads the pool has.
+    pub fn threads(&self) -> usize {
+        self.threads.as_ref().map_or(0, |t| t.shape.threads)
     }
 
     /// The pool, for the depth worker to run in.
@@ -180,12 +186,12 @@ where
         if Some(ctx.index()) == this_thread {
             return;
         }
-        let mut run = run.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut run = run.lock().unwrap_or_else(PoisonError::into_inner);
         let result = run();
-        let mut first = first_error.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut first = first_error.lock().unwrap_or_else(PoisonError::into_inner);
         if first.is_ok() {
             *first = result;
         }
     });
-    first_error.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner)
+    first_error.into_inner().unwrap_or_else(PoisonError::into_inner)
 }

@@ -244,9 +244,7 @@ pub struct Engine {
     depth: Worker<GraphJob>,
     /// The depth worker's pool (with `depth_threads > 1`); after `depth`, so that it is
     /// dropped (kept for the next engine) once the worker's loop has ended.
-    _depth_pool: Option<DepthPool>,
-    /// Threads the depth graph runs on (the config's, at most the machine's cores).
-    depth_threads: usize,
+    depth_pool: Option<DepthPool>,
     pose: Worker<GraphJob>,
     /// Normalised current / previous image at pose resolution, CHW.
     pose_current: Vec<f32>,
@@ -339,8 +337,7 @@ impl Engine {
             metadata,
             depth,
             pose,
-            _depth_pool: depth_pool,
-            depth_threads: depth_threads.max(1),
+            depth_pool,
             pose_current: vec![0.0; pose_len],
             pose_previous: vec![0.0; pose_len],
             has_previous: false,
@@ -420,7 +417,7 @@ impl Engine {
     /// Threads the depth graph runs on: [`EngineConfig::depth_threads`], at most the number of
     /// cores the machine has, at least one.
     pub fn depth_threads(&self) -> usize {
-        self.depth_threads
+        self.depth_pool.as_ref().map_or(1, DepthPool::threads)
     }
 
     /// Depth output resolution (W, H).

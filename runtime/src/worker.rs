@@ -130,7 +130,8 @@ impl<J: Job> Worker<J> {
     /// Starts the thread `dfn-<graph>`, pinned to `core` when given and available; with a
     /// `lane` of the fixed pool its allocations (tract's tensors) come from the fixed arena. With
     /// `pool`, the loop runs on one of that pool's threads instead of a thread of its own
-    /// (`depth_pool.rs`).
+    /// (`depth_pool.rs`); those are in fixed memory on the pool's lane already, so `lane` is
+    /// then none.
     pub fn spawn(
         graph: GraphKind,
         core: Option<core_affinity::CoreId>,
