@@ -648,7 +648,9 @@ typedef struct dfn_depth_out {
    */
   size_t model_res_len;
   /**
-   * Depth at the frame's resolution (width·height floats), or NULL for none.
+   * Depth at the frame's resolution (width·height floats): the model's depth enlarged,
+   * with accurate input samples passed through (docs/design.md §4, "Samples at sensor
+   * resolution"); or NULL for none.
    */
   float *sensor_res;
   /**

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use dfinenet_runtime::preprocess::{halve_chw, resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
+use dfinenet_runtime::sample_pass_through::SamplePassThrough;
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource, SparseDepth};
 use dfinenet_test_support::SyntheticFrame;
 
@@ -61,15 +62,38 @@ fn preprocessing(c: &mut Criterion) {
     c.bench_function("postprocess/depth 320x240 -> 640x480 (sensor resolution)", |b| {
         b.iter(|| resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480))
     });
-    // What one 640×480 frame costs in our own code, outside the graphs (target: ≤ 1 ms).
-    c.bench_function("our stages/one 640x480 frame: depth + pose inputs, sparse reduction, sensor-res output", |b| {
-        b.iter(|| {
-            rgb_to_normalised_chw(black_box(&f.rgb), 320, 240, &mut rgb);
-            halve_chw(&rgb, 320, 240, 3, &mut pose_rgb);
-            sparse_depth_to_input(black_box(&f.depth), 320, 240, 1.0 / 15.0, &mut sparse);
-            resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480)
-        })
+    // Its costly case: 7 % accurate samples, so the gain is 1 and every row is filtered.
+    let (mut plane, samples) = accurate_samples(640, 480);
+    let accurate = SparseDepth::packed_f32(&samples, 640, 480);
+    let mut pass = SamplePassThrough::new();
+    assert_eq!(pass.apply(&mut plane, &accurate).gain, 1.0, "the bench must take the filtering path");
+    c.bench_function("postprocess/sample pass-through 640x480 (7 % accurate samples)", |b| {
+        b.iter(|| pass.apply(black_box(&mut plane), &accurate))
     });
+    // What one 640×480 frame costs in our own code, outside the graphs (target: ≤ 1 ms).
+    c.bench_function(
+        "our stages/one 640x480 frame: depth + pose inputs, sparse reduction, sensor-res output and pass-through",
+        |b| {
+            b.iter(|| {
+                rgb_to_normalised_chw(black_box(&f.rgb), 320, 240, &mut rgb);
+                halve_chw(&rgb, 320, 240, 3, &mut pose_rgb);
+                sparse_depth_to_input(black_box(&f.depth), 320, 240, 1.0 / 15.0, &mut sparse);
+                resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480);
+                pass.apply(black_box(&mut plane), &accurate)
+            })
+        },
+    );
+}
+
+/// A sloped plane and samples 1 % off it on 7 % of its pixels (a fixed hash, not random).
+fn accurate_samples(w: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
+    let plane: Vec<f32> = (0..w * h).map(|i| 1.0 + 0.004 * (i % w) as f32 + 0.002 * (i / w) as f32).collect();
+    let samples = plane
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| if (i as u64).wrapping_mul(2_654_435_761) % 100 < 7 { d * 1.01 } else { 0.0 })
+        .collect();
+    (plane, samples)
 }
 
 fn graphs(c: &mut Criterion) {

@@ -56,6 +56,7 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
         model: args.model.clone(),
         seq: SequenceFlags { sensor: Some("paper".into()), ..SequenceFlags::default() },
         no_pose_refine: false,
+        no_sample_pass_through: false,
         quiet: false,
     })?;
     let report = evaluate::evaluate(&EvalArgs {

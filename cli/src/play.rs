@@ -151,7 +151,7 @@ pub fn execute(args: &PlayArgs) -> Result<PlaySummary, String> {
         engine_ms.push(ms(t.total_us));
         model_size = (hd.depth_width, hd.depth_height);
         let name = format!("{stamp}.png");
-        let encoded = dfinenet_sim::sequence::encode_depth(result.depth(), factor);
+        let encoded = dfinenet_sim::sequence::encode_prediction(result.depth(), factor);
         write_gray16(&depth_dir.join(&name), hd.depth_width, hd.depth_height, &encoded).map_err(|e| e.to_string())?;
         let _ = writeln!(depth_list, "{stamp} depth/{name}");
         let _ = write_tum_line(&mut trajectory, f.timestamp_s, &isometry_from_c(&hd.result.world_from_current));

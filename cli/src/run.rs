@@ -42,6 +42,10 @@ pub struct RunArgs {
     /// (docs/design.md §3, "Pose refinement"): for comparisons.
     #[arg(long)]
     pub no_pose_refine: bool,
+    /// The net's depth enlarged to sensor resolution as it is, without the sample
+    /// pass-through (docs/design.md §4, "Samples at sensor resolution"): for comparisons.
+    #[arg(long)]
+    pub no_sample_pass_through: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -80,7 +84,8 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
     let seq = open_sequence(&args.input, flags.intrinsics.as_deref())?;
     let input = SparseInput::from_flags(flags.sensor.as_deref(), flags.corrupt.as_deref(), flags.seed)?;
     input.check(&seq)?;
-    let (mut engine, model_name) = shipped::engine(args.model.as_deref(), !args.no_pose_refine)?;
+    let (mut engine, model_name) =
+        shipped::engine(args.model.as_deref(), !args.no_pose_refine, !args.no_sample_pass_through)?;
     let cam = seq.calibration.camera;
     let (w, h) = (cam.width, cam.height);
     let n = flags.frames.unwrap_or(seq.frames.len()).min(seq.frames.len());
@@ -96,7 +101,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
     let mut trajectory =
         String::from("# dfinenet run: T_world<-cam, world = first camera\n# timestamp tx ty tz qx qy qz qw\n");
     let mut timings =
-        String::from("timestamp,preprocess_ms,depth_graph_ms,pose_graph_ms,postprocess_ms,pose_refine_ms,total_ms,flags,refine_start,refined,refine_iterations,refine_cost,refine_inlier_share,refine_warped_share\n");
+        String::from("timestamp,preprocess_ms,depth_graph_ms,pose_graph_ms,postprocess_ms,pose_refine_ms,total_ms,flags,refine_start,refined,refine_iterations,refine_cost,refine_inlier_share,refine_warped_share,pass_through_gain,pass_through_median_residual\n");
     let mut totals_ms = Vec::with_capacity(n);
     let mut scores = report::Scorer::default();
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(n as u64) };
@@ -123,7 +128,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
         let stamp = timestamp_name(f.timestamp_s);
         let name = format!("{stamp}.png");
         let png = depth_dir.join(&name);
-        write_gray16(&png, w, h, &dfinenet_sim::sequence::encode_depth(&sensor_depth, factor))
+        write_gray16(&png, w, h, &dfinenet_sim::sequence::encode_prediction(&sensor_depth, factor))
             .map_err(|e| e.to_string())?;
         let _ = writeln!(depth_list, "{stamp} depth/{name}");
         let _ = write_tum_line(&mut trajectory, f.timestamp_s, &r.world_from_current);
@@ -132,7 +137,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
         let (t, q) = (r.timings, r.pose_refine);
         let _ = writeln!(
             timings,
-            "{stamp},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:?},{},{},{:.5},{:.3},{:.3}",
+            "{stamp},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:?},{},{},{:.5},{:.3},{:.3},{:.3},{:.5}",
             ms(t.preprocess),
             ms(t.depth_graph),
             ms(t.pose_graph),
@@ -145,7 +150,9 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
             q.iterations,
             q.cost,
             q.inlier_share,
-            q.warped_share
+            q.warped_share,
+            r.pass_through.gain,
+            r.pass_through.median_residual
         );
         totals_ms.push(ms(t.total));
         scores.add_depth(&sensor_depth, &gt);

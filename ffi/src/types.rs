@@ -118,7 +118,9 @@ pub struct dfn_depth_out {
     pub model_res: *mut f32,
     /// Length of `model_res`, floats.
     pub model_res_len: usize,
-    /// Depth at the frame's resolution (width·height floats), or NULL for none.
+    /// Depth at the frame's resolution (width·height floats): the model's depth enlarged,
+    /// with accurate input samples passed through (docs/design.md §4, "Samples at sensor
+    /// resolution"); or NULL for none.
     pub sensor_res: *mut f32,
     /// Length of `sensor_res`, floats.
     pub sensor_res_len: usize,

@@ -15,6 +15,7 @@ use crate::memory::{self, LaneLease, MemoryStats};
 use crate::model::{GraphRunner, LoadedGraph, ModelSource};
 use crate::pose::{isometry_from_vec6, Trajectory};
 use crate::preprocess;
+use crate::sample_pass_through::{PassThroughStats, SamplePassThrough};
 use crate::thread_stats::{FrameThreads, Snapshot, ThreadCounters};
 use crate::worker::{worker_cores, Job, Worker};
 
@@ -51,6 +52,10 @@ pub struct EngineConfig {
     /// Refine the pose graph's estimate by direct alignment of the previous frame, with its
     /// dense depth, onto the current one (docs/design.md §3, "Pose refinement").
     pub refine_pose: bool,
+    /// At sensor resolution, pass accurate samples through and spread their residuals to
+    /// their neighbours (docs/design.md §4, "Samples at sensor resolution"); noisy input keeps
+    /// the net's depth either way.
+    pub sample_pass_through: bool,
 }
 
 impl EngineConfig {
@@ -70,6 +75,7 @@ impl EngineConfig {
             memory_budget_bytes: Some(memory::DEFAULT_BUDGET_BYTES),
             warmup_frames: 3,
             refine_pose: true,
+            sample_pass_through: true,
         }
     }
 }
@@ -161,6 +167,9 @@ pub struct FrameResult {
     pub threads: FrameThreads,
     /// How the pose refinement went (its `start` is `None` when it did not run).
     pub pose_refine: AlignQuality,
+    /// What the sample pass-through did to the sensor-resolution depth (default, gain 0, when
+    /// there was none: no sensor-resolution output, or the pass-through off).
+    pub pass_through: PassThroughStats,
 }
 
 /// What [`Engine::admit`] decided about a frame.
@@ -252,6 +261,7 @@ pub struct Engine {
     has_previous: bool,
     /// Pose refinement; None when switched off.
     aligner: Option<DirectAligner>,
+    pass_through: Option<SamplePassThrough>,
     /// `T_prev←cur` of the last accepted frame: the constant-velocity prior of the next one.
     last_motion: Isometry3<f64>,
     last_timestamp_us: Option<u64>,
@@ -342,6 +352,7 @@ impl Engine {
             pose_previous: vec![0.0; pose_len],
             has_previous: false,
             aligner: config.refine_pose.then(|| DirectAligner::new(dw as usize, dh as usize)),
+            pass_through: config.sample_pass_through.then(SamplePassThrough::new),
             last_motion: Isometry3::identity(),
             last_timestamp_us: None,
             trajectory: Trajectory::new(config.world_from_first),
@@ -518,7 +529,7 @@ impl Engine {
         let depth = self.collect_depth(started.depth);
         let mut graphs = self.graphs(depth, pose)?;
         let collected = Instant::now();
-        self.depth_out(frame, out)?;
+        let pass_through = self.depth_out(frame, out)?;
         // A frame that needed more than the fixed arena fails loudly (design §8).
         self.check_fixed_memory("a frame", overflows_before)?;
         let world_from_current = self.commit(frame, &prev_from_current);
@@ -545,6 +556,7 @@ impl Engine {
             model_intrinsics: frame.intrinsics.scaled(frame.size(), self.metadata.depth_size),
             threads: graphs.threads,
             pose_refine,
+            pass_through,
         })
     }
 
@@ -710,10 +722,12 @@ impl Engine {
         })
     }
 
-    /// Phase 6: depth copied (and resampled to sensor resolution) into `out`; the aligner
-    /// gets this frame's depth, staged for the next frame, not yet committed.
-    fn depth_out(&mut self, frame: &Frame<'_>, out: &mut DepthOut<'_>) -> Result<(), EngineError> {
+    /// Phase 6: depth copied (and resampled to sensor resolution, with the samples passed
+    /// through) into `out`; the aligner gets this frame's model-resolution depth, staged for
+    /// the next frame, not yet committed.
+    fn depth_out(&mut self, frame: &Frame<'_>, out: &mut DepthOut<'_>) -> Result<PassThroughStats, EngineError> {
         let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
+        let mut stats = PassThroughStats::default();
         let depth = self.depth.job_mut()?.runner.output();
         for (dst, src) in out.model_res.iter_mut().zip(depth) {
             *dst = *src;
@@ -721,11 +735,14 @@ impl Engine {
         if let Some(sensor) = out.sensor_res.as_deref_mut() {
             let (sw, sh) = (frame.rgb.width as usize, frame.rgb.height as usize);
             preprocess::resample_plane(depth, dw, dh, sensor, sw, sh);
+            if let Some(pass) = self.pass_through.as_mut() {
+                stats = pass.apply(sensor, &frame.depth);
+            }
         }
         if let Some(aligner) = self.aligner.as_mut() {
             aligner.set_current_depth(depth, dw, dh);
         }
-        Ok(())
+        Ok(stats)
     }
 
     /// Phase 7, the only one that changes the engine's state: this frame becomes the previous

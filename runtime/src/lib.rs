@@ -45,6 +45,7 @@ mod model;
 pub mod pose;
 pub mod preprocess;
 pub mod profile;
+pub mod sample_pass_through;
 mod thread_stats;
 mod worker;
 

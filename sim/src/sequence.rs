@@ -205,6 +205,26 @@ pub fn encode_depth(depth_m: &[f32], factor: f64) -> Vec<u16> {
         .collect()
 }
 
+/// Metres → PNG units for a *prediction*: a depth beyond the format's range saturates at its
+/// largest value (13.1 m at TUM's 5000 units per metre) instead of becoming "missing", which a
+/// scorer reading the PNG would count as 0 m; below one unit it is one unit; missing, NaN and
+/// depth ≤ 0 stay 0.
+pub fn encode_prediction(depth_m: &[f32], factor: f64) -> Vec<u16> {
+    depth_m
+        .iter()
+        .map(|&d| {
+            let v = f64::from(d) * factor + 0.5;
+            if d > 0.0 && v.is_finite() {
+                v.clamp(1.0, f64::from(u16::MAX)) as u16
+            } else if d == f32::INFINITY {
+                u16::MAX
+            } else {
+                0
+            }
+        })
+        .collect()
+}
+
 fn write_text(path: PathBuf, text: String) -> Result<(), SimError> {
     std::fs::write(&path, text).map_err(|source| SimError::Io(TumError::Io { path, source }))
 }
@@ -344,4 +364,16 @@ pub fn generate(config: SequenceConfig, out: &Path, progress: &(dyn Fn(usize) + 
         ),
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_prediction_beyond_the_png_range_saturates_where_ground_truth_goes_missing() {
+        let depth = [0.5, 13.0, 13.2, 40.0, f32::INFINITY, 0.0, -1.0, f32::NAN, 1e-6];
+        assert_eq!(encode_prediction(&depth, 5000.0), vec![2500, 65000, 65535, 65535, 65535, 0, 0, 0, 1]);
+        assert_eq!(encode_depth(&depth, 5000.0), vec![2500, 65000, 0, 0, 0, 0, 0, 0, 0]);
+    }
 }

@@ -1,12 +1,20 @@
 //! The engine on the fixture graphs gives what onnxruntime gives for the same frames,
 //! deterministically, with the documented first-frame behaviour.
 
-use dfinenet_runtime::{DepthOut, Engine, EngineConfig, FrameFlags, ModelSource};
+use dfinenet_runtime::sample_pass_through::{PassThroughStats, SamplePassThrough};
+use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Frame, FrameFlags, ModelSource, SparseDepth};
 use dfinenet_test_support::{fixture_config, fixture_engine, model, Reference, SyntheticFrame};
 
 // The product's allocator: engines reserve fixed memory by default (design §8).
 #[global_allocator]
 static ALLOC: dfinenet_runtime::memory::FixedMemory = dfinenet_runtime::memory::FixedMemory::system();
+
+/// Every test here builds engines, whose workers are threads of this process; one of them
+/// counts the process's threads, so they run one at a time.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
 
 fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
@@ -15,6 +23,7 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 
 #[test]
 fn depth_and_pose_match_onnxruntime() {
+    let _serial = one_at_a_time();
     let reference = Reference::load();
     // the graphs' own outputs: the pose refinement (tested in runtime/src/align.rs and
     // bad_input.rs) would replace the graph's pose
@@ -47,6 +56,7 @@ fn depth_and_pose_match_onnxruntime() {
 
 #[test]
 fn same_input_twice_gives_bitwise_same_output() {
+    let _serial = one_at_a_time();
     let reference = Reference::load();
     let run = |engine: &mut Engine| {
         let mut out = Vec::new();
@@ -69,6 +79,7 @@ fn same_input_twice_gives_bitwise_same_output() {
 
 #[test]
 fn pose_graph_with_mask_output_gives_the_same_pose() {
+    let _serial = one_at_a_time();
     // pose_with_mask.onnx shares pose.onnx's pose branch; the mask branch is pruned.
     let reference = Reference::load();
     let mut config = fixture_config();
@@ -82,6 +93,7 @@ fn pose_graph_with_mask_output_gives_the_same_pose() {
 
 #[test]
 fn models_load_from_bytes_exactly_as_from_files() {
+    let _serial = one_at_a_time();
     let reference = Reference::load();
     let bytes = |name: &str| ModelSource::bytes(std::fs::read(model(name)).unwrap());
     let mut config = EngineConfig::new(bytes("depth.onnx"), bytes("pose.onnx"));
@@ -102,7 +114,9 @@ fn models_load_from_bytes_exactly_as_from_files() {
 
 #[test]
 fn sensor_resolution_frames_are_resized_and_depth_comes_back_at_both_resolutions() {
-    let mut engine = fixture_engine();
+    let _serial = one_at_a_time();
+    // the enlargement alone (the sample pass-through after it is the next test's)
+    let mut engine = Engine::new(EngineConfig { sample_pass_through: false, ..fixture_config() }).unwrap();
     let (w, h) = engine.depth_size();
     // 640×480-like: a sensor at a non-integer multiple of the model resolution
     let sensor = SyntheticFrame::new(200, 150, 0);
@@ -131,8 +145,62 @@ fn sensor_resolution_frames_are_resized_and_depth_comes_back_at_both_resolutions
     assert!(r.valid_depth_px > 0 && r.model_valid_depth_px > 0);
 }
 
+/// End to end through the engine (docs/design.md §4, "Samples at sensor resolution"): the
+/// sensor-resolution depth is the net's enlarged depth with the frame's samples passed through
+/// by the rule (`SamplePassThrough`, unit-tested in the runtime), the model-resolution depth is
+/// the net's, and the result reports what the pass-through did. The fixture net's depth does
+/// not follow its samples, so whether the gain is 1 or 0 is set up on the rule's own terms.
+#[test]
+fn the_sensor_resolution_depth_has_the_samples_passed_through() {
+    let _serial = one_at_a_time();
+    let (sw, sh) = (200usize, 150usize);
+    let scene = SyntheticFrame::new(sw as u32, sh as u32, 0);
+    let run = |pass_through: bool, samples: &[f32]| {
+        let mut engine = Engine::new(EngineConfig { sample_pass_through: pass_through, ..fixture_config() }).unwrap();
+        let (w, h) = engine.depth_size();
+        let mut model_res = vec![0.0f32; (w * h) as usize];
+        let mut sensor_res = vec![0.0f32; sw * sh];
+        let frame = Frame { depth: SparseDepth::packed_f32(samples, sw as u32, sh as u32), ..scene.frame(1_000) };
+        let r = engine
+            .process(&frame, &mut DepthOut { model_res: &mut model_res, sensor_res: Some(&mut sensor_res) })
+            .unwrap();
+        (sensor_res, model_res, r.pass_through)
+    };
+    // samples 1 % off what the net answers for the scene's own samples, kept where the
+    // scene has one: a valid input, whatever the gain comes out as
+    let (enlarged, _, off) = run(false, &scene.depth_m);
+    assert_eq!(off, PassThroughStats::default(), "no pass-through, nothing reported");
+    let near: Vec<f32> =
+        scene.depth_m.iter().zip(&enlarged).map(|(&s, &d)| if s > 0.0 { d * 1.01 } else { 0.0 }).collect();
+    let noisy: Vec<f32> = scene
+        .depth_m
+        .iter()
+        .zip(&enlarged)
+        .enumerate()
+        .map(|(i, (&s, &d))| if s > 0.0 { d * if i % 2 == 0 { 1.4 } else { 0.6 } } else { 0.0 })
+        .collect();
+    for samples in [&scene.depth_m, &near, &noisy] {
+        let (baseline, model_base, _) = run(false, samples);
+        let (out, model_out, stats) = run(true, samples);
+        assert_eq!(model_out, model_base, "the model-resolution depth is the net's");
+        let mut expected = baseline.clone();
+        let direct =
+            SamplePassThrough::new().apply(&mut expected, &SparseDepth::packed_f32(samples, sw as u32, sh as u32));
+        assert_eq!(stats, direct);
+        assert_eq!(out, expected);
+        assert_eq!(stats.samples as usize, samples.iter().filter(|&&s| s > 0.0).count());
+        if stats.gain == 1.0 {
+            assert!(samples.iter().zip(&out).all(|(&s, &d)| s == 0.0 || d == s), "a trusted sample is the output");
+        }
+        if stats.gain == 0.0 {
+            assert_eq!(out, baseline);
+        }
+    }
+}
+
 #[test]
 fn trajectory_chains_relative_poses_and_can_be_reset_seeded_and_cut() {
+    let _serial = one_at_a_time();
     let mut engine = fixture_engine();
     let (w, h) = engine.depth_size();
     let mut depth = vec![0.0f32; (w * h) as usize];
@@ -176,6 +244,7 @@ fn trajectory_chains_relative_poses_and_can_be_reset_seeded_and_cut() {
 
 #[test]
 fn workers_are_created_at_init_not_per_frame() {
+    let _serial = one_at_a_time();
     fn threads() -> usize {
         std::fs::read_dir("/proc/self/task").map(|d| d.count()).unwrap_or(0)
     }

@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
-from . import sensors
+from . import pass_through, sensors
 from .data import TumSequence, pose_input, resize_depth, resize_rgb
 from .geometry import pose_vec_to_matrix
 from .train import load_model
@@ -65,7 +65,9 @@ def predict(model, seq: TumSequence, out: Path, sensor: str | None, sensor_folde
                 vec = model.pose_net(pose_input(rgb01, prev, ph, pw))
                 model.pose_net.export_pose_only = False
                 world = world @ pose_vec_to_matrix(vec.double())[0].numpy()
-            d_sensor = F.interpolate(d, size=(sh, sw), mode="nearest")[0, 0].numpy() if (sh, sw) != (h, w) else d[0, 0].numpy()
+            # as the runtime: bilinear to the sensor's size, then the sample pass-through
+            d_sensor = F.interpolate(d, size=(sh, sw), mode="bilinear", align_corners=False)[0, 0].numpy() if (sh, sw) != (h, w) else d[0, 0].numpy()
+            d_sensor, _ = pass_through.apply(d_sensor, sparse)
         prev = rgb01
         t = seq.timestamps[i]
         name = f"{t:.6f}.png"

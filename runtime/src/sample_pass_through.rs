@@ -1,0 +1,421 @@
+//! Accurate depth samples passed through at sensor resolution (docs/design.md §4, "Samples at
+//! sensor resolution").
+//!
+//! The depth graph answers at model resolution from block means of the samples, so when its
+//! depth is enlarged to the sensor, an accurate sample's own value and position are lost (at a
+//! depth edge the enlarged value lies between the two surfaces). Here, after the enlargement,
+//! every sample's residual against the enlarged depth is spread to its neighbours by a
+//! normalised 9×9 binomial filter and added, and the samples themselves are written through —
+//! as far as the image's samples agree with the net: the gain falls from 1 to 0 as the median
+//! relative residual goes from [`GATE_FULL`] to [`GATE_NONE`], so noisy input (the paper's
+//! σ = 0.5·D: a median near 0.33) keeps the net's answer; and from 1 to 0 as the samples'
+//! density goes from [`DENSE_FULL`] to [`DENSE_NONE`]: samples on most pixels (ToF, dense
+//! stereo) carry their sensor's noise everywhere, and the net, which sees their block means,
+//! is then the better estimate (a simulated training room, 8 frames of ToF: 57 mm RMSE without, 64 with). Training's
+//! evaluation applies the same rule (`train/dfinenet_train/pass_through.py`).
+//!
+//! Memory: nine filtered rows of residuals and weights and a few row buffers, made once for
+//! the widest sensor a frame may have; a frame allocates nothing.
+
+use crate::frame::{is_valid_metres, DepthPixels, SparseDepth, MAX_SENSOR_SIDE_PX};
+
+/// Median relative residual |sample / depth − 1| at or below which samples pass fully.
+pub const GATE_FULL: f32 = 0.02;
+/// Median relative residual at or above which the net's depth is kept as it is.
+pub const GATE_NONE: f32 = 0.05;
+/// Sample density (share of pixels) up to which samples pass fully.
+pub const DENSE_FULL: f32 = 0.25;
+/// Sample density from which the net's depth is kept as it is.
+pub const DENSE_NONE: f32 = 0.5;
+/// Added to the filtered sample weight before dividing: where samples are few (a few hundred
+/// points over the image), the spread residual fades instead of reaching far.
+pub const SPREAD_EPS: f32 = 0.02;
+/// The separable binomial filter (σ = √2 pixels; the 5-tap one, σ = 1, was 0.2–1.1 % worse
+/// in RMSE on the training sequences with clean 7 % and stereo input).
+const TAPS: [f32; 9] = [
+    1.0 / 256.0,
+    8.0 / 256.0,
+    28.0 / 256.0,
+    56.0 / 256.0,
+    70.0 / 256.0,
+    56.0 / 256.0,
+    28.0 / 256.0,
+    8.0 / 256.0,
+    1.0 / 256.0,
+];
+const RADIUS: usize = 4;
+const RING: usize = TAPS.len();
+/// The median is read off a histogram of relative residuals below [`GATE_NONE`] (one more bin
+/// counts the rest): exact enough for the gain, with no buffer the size of the image.
+const BINS: usize = 200;
+/// Depth below which a residual is taken relative to this instead (the graph's floor).
+const MIN_DEPTH_M: f32 = 0.05;
+
+/// What the pass-through did to one frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PassThroughStats {
+    /// Valid samples in the frame.
+    pub samples: u32,
+    /// Median relative residual of the samples against the enlarged depth (upper bin edge;
+    /// `f32::INFINITY` when at or above [`GATE_NONE`] or without samples).
+    pub median_residual: f32,
+    /// 0 (net kept) … 1 (samples passed through): the product of the two gates.
+    pub gain: f32,
+}
+
+/// The pass-through's buffers (see the module's documentation).
+pub struct SamplePassThrough {
+    max_width: usize,
+    /// `RING` rows of horizontally filtered residual × weight, row `y` in slot `y % RING`.
+    numerator: Vec<f32>,
+    /// The same for the weights (1 at a sample, 0 elsewhere).
+    denominator: Vec<f32>,
+    /// One row with `RADIUS` replicated pixels each side; reused as the vertical sums.
+    padded_residual: Vec<f32>,
+    padded_weight: Vec<f32>,
+    /// One row of samples in metres (0 = none).
+    samples: Vec<f32>,
+}
+
+impl SamplePassThrough {
+    /// Buffers for sensors up to [`MAX_SENSOR_SIDE_PX`] wide.
+    pub fn new() -> Self {
+        Self::with_max_width(MAX_SENSOR_SIDE_PX as usize)
+    }
+
+    fn with_max_width(max_width: usize) -> Self {
+        Self {
+            max_width,
+            numerator: vec![0.0; RING * max_width],
+            denominator: vec![0.0; RING * max_width],
+            padded_residual: vec![0.0; max_width + 2 * RADIUS],
+            padded_weight: vec![0.0; max_width + 2 * RADIUS],
+            samples: vec![0.0; max_width],
+        }
+    }
+
+    /// Corrects `depth` (the enlarged net depth, the sparse input's width × height, row-major)
+    /// in place with the samples of `sparse`. A plane of another size is left as it is.
+    pub fn apply(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>) -> PassThroughStats {
+        let (w, h) = (sparse.width as usize, sparse.height as usize);
+        if w == 0 || h == 0 || w > self.max_width || depth.len() != w * h {
+            return PassThroughStats { median_residual: f32::INFINITY, ..PassThroughStats::default() };
+        }
+        let stats = self.gate(depth, sparse, w, h);
+        if stats.gain > 0.0 {
+            self.spread(depth, sparse, w, h, stats.gain);
+        }
+        stats
+    }
+
+    /// The median relative residual and the gain it gives.
+    fn gate(&mut self, depth: &[f32], sparse: &SparseDepth<'_>, w: usize, h: usize) -> PassThroughStats {
+        let mut histogram = [0u32; BINS + 1];
+        let bin_width = GATE_NONE / BINS as f32;
+        for (y, row) in depth.chunks_exact(w).take(h).enumerate() {
+            let samples = self.samples.get_mut(..w).unwrap_or(&mut []);
+            sample_row(sparse, y, samples);
+            for (&s, &d) in samples.iter().zip(row) {
+                if s > 0.0 {
+                    let relative = (s / d.max(MIN_DEPTH_M) - 1.0).abs();
+                    // NaN (a NaN depth) lands in the last bin with the large residuals
+                    let bin = if relative < GATE_NONE { ((relative / bin_width) as usize).min(BINS - 1) } else { BINS };
+                    if let Some(count) = histogram.get_mut(bin) {
+                        *count += 1;
+                    }
+                }
+            }
+        }
+        let total: u32 = histogram.iter().sum();
+        if total == 0 {
+            return PassThroughStats { median_residual: f32::INFINITY, ..PassThroughStats::default() };
+        }
+        let half = total.div_ceil(2);
+        let mut seen = 0;
+        let mut median_bin = BINS;
+        for (bin, &count) in histogram.iter().enumerate() {
+            seen += count;
+            if seen >= half {
+                median_bin = bin;
+                break;
+            }
+        }
+        let median_residual = if median_bin < BINS { (median_bin + 1) as f32 * bin_width } else { f32::INFINITY };
+        let agreement = ((GATE_NONE - median_residual) / (GATE_NONE - GATE_FULL)).clamp(0.0, 1.0);
+        let density = total as f32 / (w * h) as f32;
+        let sparseness = ((DENSE_NONE - density) / (DENSE_NONE - DENSE_FULL)).clamp(0.0, 1.0);
+        let gain = agreement * sparseness;
+        PassThroughStats { samples: total, median_residual, gain }
+    }
+
+    /// Adds the spread residuals (× `gain`) and blends the samples in, row by row: a row is
+    /// written only after every filtered row it reads (two below it) was made from the depth
+    /// as enlarged.
+    fn spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize, gain: f32) {
+        let mut filtered = 0; // rows 0..filtered are in the ring
+        for y in 0..h {
+            while filtered < h && filtered <= y + RADIUS {
+                self.filter_row(depth, sparse, w, filtered);
+                filtered += 1;
+            }
+            self.write_row(depth, sparse, w, h, y, gain);
+        }
+    }
+
+    /// Row `y`'s residuals and weights, filtered horizontally into ring slot `y % RING`.
+    fn filter_row(&mut self, depth: &[f32], sparse: &SparseDepth<'_>, w: usize, y: usize) {
+        let row = depth.get(y * w..(y + 1) * w).unwrap_or(&[]);
+        let samples = self.samples.get_mut(..w).unwrap_or(&mut []);
+        sample_row(sparse, y, samples);
+        let residual = self.padded_residual.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
+        let weight = self.padded_weight.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
+        for (((r, m), &s), &d) in residual.iter_mut().zip(weight.iter_mut()).zip(samples.iter()).zip(row) {
+            let valid = s > 0.0;
+            *r = if valid { s - d } else { 0.0 };
+            *m = f32::from(u8::from(valid));
+        }
+        replicate_edges(&mut self.padded_residual, w);
+        replicate_edges(&mut self.padded_weight, w);
+        let slot = (y % RING) * w;
+        let numerator = self.numerator.get_mut(slot..slot + w).unwrap_or(&mut []);
+        convolve_row(&self.padded_residual, numerator);
+        let denominator = self.denominator.get_mut(slot..slot + w).unwrap_or(&mut []);
+        convolve_row(&self.padded_weight, denominator);
+    }
+
+    /// Row `y` of the output: the vertical filter over the ring, then the correction.
+    fn write_row(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize, y: usize, gain: f32) {
+        let numerator = self.padded_residual.get_mut(..w).unwrap_or(&mut []);
+        let denominator = self.padded_weight.get_mut(..w).unwrap_or(&mut []);
+        numerator.fill(0.0);
+        denominator.fill(0.0);
+        for (k, &tap) in TAPS.iter().enumerate() {
+            let source = (y + k).saturating_sub(RADIUS).min(h - 1);
+            let slot = (source % RING) * w;
+            for (acc, &v) in numerator.iter_mut().zip(self.numerator.get(slot..slot + w).unwrap_or(&[])) {
+                *acc += tap * v;
+            }
+            for (acc, &v) in denominator.iter_mut().zip(self.denominator.get(slot..slot + w).unwrap_or(&[])) {
+                *acc += tap * v;
+            }
+        }
+        let samples = self.samples.get_mut(..w).unwrap_or(&mut []);
+        sample_row(sparse, y, samples);
+        let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
+        for (((d, &n), &m), &s) in row.iter_mut().zip(numerator.iter()).zip(denominator.iter()).zip(samples.iter()) {
+            let spread = *d + gain * n / (m + SPREAD_EPS);
+            *d = if s > 0.0 { *d + gain * (s - *d) } else { spread };
+        }
+    }
+}
+
+impl Default for SamplePassThrough {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Row `y` of the sparse input in metres, 0 where there is no valid sample.
+fn sample_row(sparse: &SparseDepth<'_>, y: usize, out: &mut [f32]) {
+    let start = y * sparse.stride_px;
+    let end = start + out.len();
+    match sparse.pixels {
+        DepthPixels::U16 { data, scale } => {
+            let per_raw = 1.0 / scale;
+            for (o, &raw) in out.iter_mut().zip(data.get(start..end).unwrap_or(&[])) {
+                *o = f32::from(raw) * per_raw;
+            }
+        }
+        DepthPixels::F32Metres { data } => {
+            for (o, &d) in out.iter_mut().zip(data.get(start..end).unwrap_or(&[])) {
+                *o = if is_valid_metres(d) { d } else { 0.0 };
+            }
+        }
+    }
+}
+
+/// The `RADIUS` pixels each side of a padded row of `w` copy its first and last pixel.
+fn replicate_edges(padded: &mut [f32], w: usize) {
+    let (first, last) =
+        (padded.get(RADIUS).copied().unwrap_or(0.0), padded.get(RADIUS + w - 1).copied().unwrap_or(0.0));
+    for (i, v) in padded.iter_mut().enumerate() {
+        if i < RADIUS {
+            *v = first;
+        } else if i >= RADIUS + w {
+            *v = last;
+        }
+    }
+}
+
+/// `out[x] = Σ_k TAPS[k] · padded[x + k]`, one tap over the whole row at a time (vectorises).
+fn convolve_row(padded: &[f32], out: &mut [f32]) {
+    out.fill(0.0);
+    for (k, &tap) in TAPS.iter().enumerate() {
+        for (o, &v) in out.iter_mut().zip(padded.get(k..).unwrap_or(&[])) {
+            *o += tap * v;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(depth: &mut [f32], samples: &[f32], w: u32, h: u32) -> PassThroughStats {
+        let mut pass = SamplePassThrough::with_max_width(64);
+        pass.apply(depth, &SparseDepth::packed_f32(samples, w, h))
+    }
+
+    /// A plane at 2 m, samples at 2.02 m (1 % off) on every third column of every other row.
+    fn accurate(w: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
+        let depth = vec![2.0f32; w * h];
+        let samples: Vec<f32> = (0..w * h)
+            .map(|i| if (i % w).is_multiple_of(3) && (i / w).is_multiple_of(2) { 2.02 } else { 0.0 })
+            .collect();
+        (depth, samples)
+    }
+
+    #[test]
+    fn accurate_samples_pass_through_and_pull_their_neighbours() {
+        let (w, h) = (40, 30);
+        let (mut depth, samples) = accurate(w, h);
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert_eq!(stats.samples, (w.div_ceil(3) * h.div_ceil(2)) as u32);
+        assert_eq!(stats.gain, 1.0);
+        for (i, (&d, &s)) in depth.iter().zip(&samples).enumerate() {
+            if s > 0.0 {
+                assert_eq!(d, s, "sample {i} not passed through");
+            } else {
+                assert!(d > 2.0 && d < 2.02, "pixel {i}: {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn noisy_samples_leave_the_depth_as_it_was() {
+        let (w, h) = (40, 30);
+        let mut depth = vec![2.0f32; w * h];
+        // every other sample 30 % high, the rest 30 % low: median residual 0.3
+        let samples: Vec<f32> = (0..w * h)
+            .map(|i| {
+                if i % 5 == 0 {
+                    if i % 10 == 0 {
+                        2.6
+                    } else {
+                        1.4
+                    }
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert_eq!(stats.gain, 0.0);
+        assert_eq!(stats.median_residual, f32::INFINITY);
+        assert!(depth.iter().all(|&d| d == 2.0));
+    }
+
+    #[test]
+    fn the_gain_falls_between_the_gate_thresholds() {
+        let (w, h) = (20, 10);
+        let mut depth = vec![1.0f32; w * h];
+        // every tenth pixel, 3.5 % high: half way through the residual gate
+        let samples: Vec<f32> = (0..w * h).map(|i| if i % 10 == 0 { 1.035 } else { 0.0 }).collect();
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert!(stats.gain > 0.4 && stats.gain < 0.6, "{stats:?}");
+        for (&d, &s) in depth.iter().zip(&samples) {
+            if s > 0.0 {
+                assert!((d - (1.0 + stats.gain * 0.035)).abs() < 1e-6);
+            }
+        }
+        // the same samples on every pixel: too dense, nothing passes
+        let mut depth = vec![1.0f32; w * h];
+        let stats = run(&mut depth, &vec![1.035f32; w * h], w as u32, h as u32);
+        assert_eq!(stats.gain, 0.0);
+        assert!(depth.iter().all(|&d| d == 1.0));
+    }
+
+    #[test]
+    fn no_samples_bad_samples_and_wrong_sizes_change_nothing() {
+        let (w, h) = (16, 8);
+        let mut depth = vec![3.0f32; w * h];
+        let bad = [f32::NAN, -1.0, f32::INFINITY, 0.0].repeat(w * h / 4);
+        let stats = run(&mut depth, &bad, w as u32, h as u32);
+        assert_eq!((stats.samples, stats.gain), (0, 0.0));
+        assert!(depth.iter().all(|&d| d == 3.0));
+        let samples = vec![3.0f32; w * h];
+        let mut short = vec![3.0f32; w * h - 1];
+        assert_eq!(run(&mut short, &samples, w as u32, h as u32).gain, 0.0);
+        let mut wide = vec![3.0f32; 65 * 2];
+        assert_eq!(run(&mut wide, &vec![3.0; 65 * 2], 65, 2).gain, 0.0);
+    }
+
+    #[test]
+    fn a_nan_depth_does_not_spread_beyond_its_neighbourhood() {
+        let (w, h) = (30, 30);
+        let (mut depth, samples) = accurate(w, h);
+        depth[14 * w + 15] = f32::NAN; // a sample's pixel
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert_eq!(stats.gain, 1.0);
+        let nan: Vec<usize> = depth.iter().enumerate().filter(|(_, d)| d.is_nan()).map(|(i, _)| i).collect();
+        assert!(nan.iter().all(|&i| (i / w).abs_diff(14) <= RADIUS && (i % w).abs_diff(15) <= RADIUS), "{nan:?}");
+    }
+
+    /// The case `train/tests/test_pass_through.py` computes with training's copy of the rule:
+    /// both must give these numbers.
+    #[test]
+    fn the_shared_case_gives_trainings_numbers() {
+        let (w, h) = (40usize, 30usize);
+        let mut depth = vec![0.0f32; w * h];
+        let mut samples = vec![0.0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let d = (1.0 + 0.02 * x as f64 + if y > 15 { 0.5 } else { 0.0 }) as f32;
+                depth[y * w + x] = d;
+                if (x * 7 + y * 3) % 11 == 0 {
+                    let offset = ((x + y) % 3) as f64 - 1.0;
+                    samples[y * w + x] = (f64::from(d) * (1.0 + 0.0271 * offset)) as f32;
+                }
+            }
+        }
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert!((stats.gain - 0.758_333_3).abs() < 1e-6, "{stats:?}");
+        assert!((stats.median_residual - 0.027_25).abs() < 1e-7);
+        let sum: f64 = depth.iter().map(|&d| f64::from(d)).sum();
+        assert!((sum - 1948.1734).abs() < 1e-3, "{sum}");
+        for ((y, x), want) in
+            [((16, 3), 1.556_816), ((15, 20), 1.410_993_8), ((0, 0), 0.979_449_15), ((29, 39), 2.280_223)]
+        {
+            assert!((depth[y * w + x] - want).abs() < 1e-5, "({y}, {x}): {}", depth[y * w + x]);
+        }
+    }
+
+    #[test]
+    fn u16_and_f32_samples_and_a_stride_give_the_same_answer() {
+        let (w, h) = (24, 12);
+        let depth: Vec<f32> = (0..w * h).map(|i| 1.0 + (i % 7) as f32 * 0.01).collect();
+        let raw: Vec<u16> = (0..w * h).map(|i| if i % 3 == 0 { 5000 + (i % 11) as u16 * 10 } else { 0 }).collect();
+        let metres: Vec<f32> = raw.iter().map(|&r| f32::from(r) / 5000.0).collect();
+        let mut strided = vec![0u16; (w + 5) * h];
+        for y in 0..h {
+            strided[y * (w + 5)..y * (w + 5) + w].copy_from_slice(&raw[y * w..(y + 1) * w]);
+        }
+        let mut pass = SamplePassThrough::with_max_width(64);
+        let mut a = depth.clone();
+        pass.apply(&mut a, &SparseDepth::packed_u16(&raw, 5000.0, w as u32, h as u32));
+        let mut b = depth.clone();
+        pass.apply(&mut b, &SparseDepth::packed_f32(&metres, w as u32, h as u32));
+        let mut c = depth.clone();
+        let sparse = SparseDepth {
+            pixels: DepthPixels::U16 { data: &strided, scale: 5000.0 },
+            width: w as u32,
+            height: h as u32,
+            stride_px: w + 5,
+        };
+        pass.apply(&mut c, &sparse);
+        for ((x, y), z) in a.iter().zip(&b).zip(&c) {
+            assert!((x - y).abs() < 1e-6 && x == z);
+        }
+        assert_ne!(a, depth);
+    }
+}
