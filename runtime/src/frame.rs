@@ -173,8 +173,7 @@ impl<'a> SparseDepth<'a> {
 /// rule of the census and of the sparse reduction.
 #[inline]
 pub(crate) fn is_valid_metres(d: f32) -> bool {
-    // `&`, not `&&`: no branch, so loops over samples vectorise
-    (d > 0.0) & (d < f32::INFINITY)
+    d > 0.0 && d < f32::INFINITY
 }
 
 /// Why the bytes of a depth plane cannot be read as samples.

@@ -113,8 +113,8 @@ impl SamplePassThrough {
     }
 
     /// [`Self::gate_and_spread`] compiled for AVX2: its loops vectorise 8 lanes wide instead
-    /// of SSE2's 4 (1.23 → 0.9 ms at 640×480 with 7 % samples); no operation is reordered, so
-    /// the same values (a test).
+    /// of SSE2's 4 (640×480, 7 % samples: 0.85 ms in criterion, the SSE2 build 1.2 ms in a plain
+    /// timing loop); no operation is reordered, so the same values (a test).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn gate_and_spread_avx2(
