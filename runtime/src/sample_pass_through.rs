@@ -11,8 +11,9 @@
 //! σ = 0.5·D: a median near 0.33) keeps the net's answer; and from 1 to 0 as the samples'
 //! density goes from [`DENSE_FULL`] to [`DENSE_NONE`]: samples on most pixels (ToF, dense
 //! stereo) carry their sensor's noise everywhere, and the net, which sees their block means,
-//! is then the better estimate (a simulated training room, 8 frames of ToF: 57 mm RMSE without, 64 with). Training's
-//! evaluation applies the same rule (`train/dfinenet_train/pass_through.py`).
+//! is then the better estimate (a simulated training room, 8 frames of ToF: 57 mm RMSE
+//! without, 64 with). Training's evaluation applies the same rule
+//! (`train/dfinenet_train/pass_through.py`).
 //!
 //! Memory: nine filtered rows of residuals and weights and a few row buffers, made once for
 //! the widest sensor a frame may have; a frame allocates nothing.
@@ -147,7 +148,7 @@ impl SamplePassThrough {
             for (&s, &d) in samples.iter().zip(row) {
                 if s > 0.0 {
                     let relative = (s / d.max(MIN_DEPTH_M) - 1.0).abs();
-                    // NaN (a NaN depth) lands in the last bin with the large residuals
+                    // a NaN depth counts as the floor (`max` ignores NaN), as training's `fmax`
                     let bin = if relative < GATE_NONE { ((relative / bin_width) as usize).min(BINS - 1) } else { BINS };
                     if let Some(count) = histogram.get_mut(bin) {
                         *count += 1;

@@ -30,7 +30,7 @@ def gain(depth: np.ndarray, sparse: np.ndarray) -> tuple[float, float]:
     n = int(valid.sum())
     if n == 0:
         return 0.0, float("inf")
-    rel = np.abs(sparse[valid] / np.maximum(depth[valid], MIN_DEPTH_M) - 1.0)
+    rel = np.abs(sparse[valid] / np.fmax(depth[valid], MIN_DEPTH_M) - 1.0)  # fmax: NaN depth → the floor, as the runtime's max
     width = np.float32(GATE_NONE / BINS)
     bins = np.where(rel < GATE_NONE, np.minimum((rel / width).astype(np.int64), BINS - 1), BINS)
     counts = np.bincount(bins, minlength=BINS + 1)
