@@ -64,6 +64,11 @@ pub struct PassThroughStats {
     pub gain: f32,
 }
 
+impl PassThroughStats {
+    /// A frame with no usable sample (none valid, or a plane of another size): nothing done.
+    pub const NO_SAMPLES: Self = Self { samples: 0, median_residual: f32::INFINITY, gain: 0.0 };
+}
+
 /// The pass-through's buffers (see the module's documentation).
 pub struct SamplePassThrough {
     max_width: usize,
@@ -103,7 +108,7 @@ impl SamplePassThrough {
     pub fn apply(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>) -> PassThroughStats {
         let (w, h) = (sparse.width as usize, sparse.height as usize);
         if w == 0 || h == 0 || w > self.max_width || depth.len() != w * h {
-            return PassThroughStats { median_residual: f32::INFINITY, ..PassThroughStats::default() };
+            return PassThroughStats::NO_SAMPLES;
         }
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
@@ -158,7 +163,7 @@ impl SamplePassThrough {
         }
         let total: u32 = histogram.iter().sum();
         if total == 0 {
-            return PassThroughStats { median_residual: f32::INFINITY, ..PassThroughStats::default() };
+            return PassThroughStats::NO_SAMPLES;
         }
         let half = total.div_ceil(2);
         let mut seen = 0;
