@@ -19,15 +19,20 @@
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
-use crate::frame::{Intrinsics, RgbImage, SparseDepth};
+use crate::frame::{Intrinsics, SparseDepth};
 
 /// Pyramid levels: the depth input resolution and three halvings (320×240 → … → 40×30). The
 /// finest level is twice the pose graph's input: at 160×120 the rotation came out 4× worse
 /// on a simulated hand-held room (0.117° against 0.029° per frame, 150 frames of a training
 /// sequence; TUM fr1_xyz and 7-Scenes unchanged within 0.005°).
 pub const LEVELS: usize = 4;
-/// Gauss–Newton iterations per level, finest first (the loop runs coarsest first).
-pub const ITERATIONS: [u32; LEVELS] = [4, 10, 6, 4];
+/// Gauss–Newton iterations per level, finest first (the loop runs coarsest first). More at
+/// the two coarse levels, where an iteration is cheap, than [4, 10, 6, 4] before: fast motion
+/// (a simulated aerial room, ~4° and 6 cm per frame) converges there, 4.55 → 2.32 mm and
+/// 0.109° → 0.080° per frame; over the training sequences (six simulated, 100 frames each,
+/// and 200 of 7-Scenes, paper protocol) the geometric mean went 2.32 → 2.12 mm and
+/// 0.047° → 0.043°, with fewer pixel-iterations in all (the second level gave 2 back).
+pub const ITERATIONS: [u32; LEVELS] = [4, 8, 10, 6];
 /// The finest level takes every other pixel as a reference pixel, in a checkerboard, and
 /// still warps them into its full image (its depth is the second level's median anyway): half
 /// the finest level's cost. Measured on training sequences (100 frames each, simulated
@@ -147,8 +152,6 @@ pub struct DirectAligner {
     previous_depth: Vec<f32>,
     /// The row pass of the depth median.
     median_scratch: Vec<f32>,
-    /// The current frame's normalised CHW RGB at the finest level's size.
-    rgb: Vec<f32>,
     has_previous: bool,
 }
 
@@ -162,7 +165,6 @@ impl DirectAligner {
             current_depth: vec![0.0; n],
             previous_depth: vec![0.0; n],
             median_scratch: vec![0.0; n],
-            rgb: vec![0.0; 3 * n],
             has_previous: false,
         }
     }
@@ -177,19 +179,16 @@ impl DirectAligner {
         self.has_previous
     }
 
-    /// The current frame's grey pyramid from its RGB image (any size: resampled as the
-    /// depth graph's input is, `preprocess::rgb_to_normalised_chw`).
-    pub fn set_current_rgb(&mut self, image: &RgbImage<'_>) {
-        let Some(first) = self.levels.first() else { return };
-        let (w, h) = (first.width, first.height);
-        let mut chw = std::mem::take(&mut self.rgb);
-        crate::preprocess::rgb_to_normalised_chw(image, w, h, &mut chw);
-        self.set_current_image(&chw);
-        self.rgb = chw;
+    /// The current frame's grey pyramid from its normalised CHW RGB at the finest level's size
+    /// ([`Self::set_current_grey`] then [`Self::finish_current_pyramid`]).
+    pub fn set_current_image(&mut self, chw: &[f32]) {
+        self.set_current_grey(chw);
+        self.finish_current_pyramid();
     }
 
-    /// The current frame's grey pyramid from its normalised CHW RGB at the finest level's size.
-    pub fn set_current_image(&mut self, chw: &[f32]) {
+    /// The finest level of the current frame's grey from its normalised CHW RGB at that
+    /// level's size: the depth graph's RGB input, read by the engine while it fills it.
+    pub fn set_current_grey(&mut self, chw: &[f32]) {
         let Some(first) = self.levels.first_mut() else { return };
         let n = first.width * first.height;
         let (r, gb) = chw.split_at(n.min(chw.len()));
@@ -197,10 +196,15 @@ impl DirectAligner {
         for (((dst, r), g), b) in first.current.iter_mut().zip(r).zip(g).zip(b) {
             *dst = (r + g + b) * (1.0 / 3.0);
         }
+    }
+
+    /// The coarser levels of the current frame's grey, 2×2 means of the finest (beside the
+    /// depth graph: that is when this core is free).
+    pub fn finish_current_pyramid(&mut self) {
         for l in 1..self.levels.len() {
             let (finer, coarser) = self.levels.split_at_mut(l);
             let (Some(f), Some(c)) = (finer.last(), coarser.first_mut()) else { continue };
-            halve(&f.current, f.width, &mut c.current, c.width, c.height);
+            crate::preprocess::resample_plane(&f.current, f.width, f.height, &mut c.current, c.width, c.height);
         }
     }
 
@@ -227,14 +231,24 @@ impl DirectAligner {
         let (w, h) = (second.width, second.height);
         let scratch = self.median_scratch.get_mut(..w * h).unwrap_or(&mut []);
         crate::preprocess::sparse_depth_to_input(&plane, w, h, 1.0, &mut second.depth);
-        median_1d(&second.depth, scratch, w, h, 1, w);
-        median_1d(scratch, &mut second.depth, h, w, w, 1);
-        for (y, row) in first.depth.chunks_exact_mut(first.width).enumerate() {
-            let raw = self.previous_depth.get(y * first.width..).unwrap_or(&[]);
-            let coarse = second.depth.get((y / 2).min(h.saturating_sub(1)) * w..).unwrap_or(&[]);
-            for (x, (out, z)) in row.iter_mut().zip(raw).enumerate() {
-                let m = coarse.get((x / 2).min(w.saturating_sub(1))).copied().unwrap_or(0.0);
-                *out = if z.is_finite() && *z > 0.0 { m } else { 0.0 };
+        median_rows(&second.depth, scratch, w, h);
+        median_columns(scratch, &mut second.depth, w, h);
+        let fw = first.width;
+        for (y, (row, raw)) in first.depth.chunks_exact_mut(fw).zip(self.previous_depth.chunks_exact(fw)).enumerate() {
+            let start = (y / 2).min(h.saturating_sub(1)) * w;
+            let coarse = second.depth.get(start..start + w).unwrap_or(&[]);
+            // two finest pixels per coarse one; a last odd column takes the last coarse pixel
+            let pairs = row.chunks_exact_mut(2).zip(raw.chunks_exact(2));
+            for ((out, z), m) in pairs.zip(coarse) {
+                if let ([o0, o1], [z0, z1]) = (out, z) {
+                    *o0 = if is_depth(*z0) { *m } else { 0.0 };
+                    *o1 = if is_depth(*z1) { *m } else { 0.0 };
+                }
+            }
+            if fw % 2 == 1 {
+                if let (Some(o), Some(z)) = (row.last_mut(), raw.last()) {
+                    *o = if is_depth(*z) { coarse.last().copied().unwrap_or(0.0) } else { 0.0 };
+                }
             }
         }
         for l in 2..self.levels.len() {
@@ -334,56 +348,121 @@ fn level_intrinsics(k: &Intrinsics, l: usize) -> [f32; 4] {
     [(k.fx_px * s) as f32, (k.fy_px * s) as f32, ((k.cx_px + 0.5) * s - 0.5) as f32, ((k.cy_px + 0.5) * s - 0.5) as f32]
 }
 
-/// 2×2 mean of `src` (width `src_w`) into `dst` (`dst_w`×`dst_h`).
-fn halve(src: &[f32], src_w: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
-    for (y, row) in dst.chunks_exact_mut(dst_w).take(dst_h).enumerate() {
-        let top = src.get(2 * y * src_w..).unwrap_or(&[]);
-        let bottom = src.get((2 * y + 1) * src_w..).unwrap_or(&[]);
-        for (x, out) in row.iter_mut().enumerate() {
-            let taps = [top.get(2 * x), top.get(2 * x + 1), bottom.get(2 * x), bottom.get(2 * x + 1)];
-            let (sum, n) = taps.into_iter().flatten().fold((0.0f32, 0u32), |(s, n), v| (s + v, n + 1));
-            *out = if n > 0 { sum / n as f32 } else { 0.0 };
+/// Pixels in the depth median's window.
+const MEDIAN_TAPS: usize = 2 * DEPTH_MEDIAN_RADIUS + 1;
+
+/// Whether a depth takes part in the median.
+#[inline(always)]
+fn is_depth(v: f32) -> bool {
+    v.is_finite() && v > 0.0
+}
+
+/// The median of seven values by a sorting network (16 compare-exchanges, Knuth's; the
+/// compiler drops the ones that do not reach the middle): no branch, so it vectorises
+/// across pixels — an insertion sort's data-dependent branches made this median most of
+/// the refinement's fixed cost.
+#[inline(always)]
+fn median_of_7(v: [f32; MEDIAN_TAPS]) -> f32 {
+    #[inline(always)]
+    fn exchange(lo: &mut f32, hi: &mut f32) {
+        // compare-and-select, not f32::min/max: those also order NaN, which cannot be here,
+        // and their extra instructions kept the loop from being one minps/maxps per exchange
+        let (a, b) = (*lo, *hi);
+        *lo = if b < a { b } else { a };
+        *hi = if b < a { a } else { b };
+    }
+    let [mut a, mut b, mut c, mut d, mut e, mut f, mut g] = v;
+    exchange(&mut a, &mut g);
+    exchange(&mut c, &mut d);
+    exchange(&mut e, &mut f);
+    exchange(&mut a, &mut c);
+    exchange(&mut b, &mut e);
+    exchange(&mut d, &mut g);
+    exchange(&mut a, &mut b);
+    exchange(&mut c, &mut f);
+    exchange(&mut d, &mut e);
+    exchange(&mut b, &mut c);
+    exchange(&mut e, &mut g);
+    exchange(&mut c, &mut d);
+    exchange(&mut e, &mut f);
+    exchange(&mut b, &mut c);
+    exchange(&mut d, &mut e);
+    exchange(&mut f, &mut g);
+    d
+}
+
+/// `dst[i]` = the median of the seven slices' `i`-th values (as far as the shortest goes).
+fn median_of_7_slices(taps: [&[f32]; MEDIAN_TAPS], dst: &mut [f32]) {
+    let [a, b, c, d, e, f, g] = taps;
+    let values = a.iter().zip(b).zip(c).zip(d).zip(e).zip(f).zip(g);
+    for (o, ((((((a, b), c), d), e), f), g)) in dst.iter_mut().zip(values) {
+        *o = median_of_7([*a, *b, *c, *d, *e, *f, *g]);
+    }
+}
+
+/// `median_at` of every pixel along rows, `src` and `dst` `w`×`h`. A row whose pixels all
+/// have depth (the net's depth is dense, so nearly every row) takes its inner pixels from
+/// the sorting network in a loop that vectorises; the rest from the general rule.
+fn median_rows(src: &[f32], dst: &mut [f32], w: usize, h: usize) {
+    let r = DEPTH_MEDIAN_RADIUS;
+    for (y, (row, out)) in src.chunks_exact(w).zip(dst.chunks_exact_mut(w)).take(h).enumerate() {
+        let fast = w >= MEDIAN_TAPS && row.iter().all(|v| is_depth(*v));
+        if fast {
+            let inner = w - 2 * r;
+            let taps = std::array::from_fn(|k| row.get(k..k + inner).unwrap_or(&[]));
+            median_of_7_slices(taps, out.get_mut(r..r + inner).unwrap_or(&mut []));
+        }
+        for (x, o) in out.iter_mut().enumerate() {
+            if !fast || x < r || x + r >= w {
+                *o = median_at(src, y * w, x, w, 1);
+            }
         }
     }
 }
 
-/// Median of the valid (positive, finite) values among the 2r+1 pixels around each pixel of
-/// `src` along one axis — rows when `step` is 1, columns when it is the row length — into
-/// `dst`; a pixel without depth stays without (the median does not fill holes). A row pass
-/// then a column pass is the separable approximation of the (2r+1)² median: nearly as robust
-/// to outliers, and linear instead of quadratic in r.
-fn median_1d(src: &[f32], dst: &mut [f32], len: usize, count: usize, step: usize, line_step: usize) {
+/// `median_at` of every pixel along columns, as `median_rows`: an output row whose seven
+/// source rows all have depth comes from the sorting network, the loop running along the
+/// rows' pixels.
+fn median_columns(src: &[f32], dst: &mut [f32], w: usize, h: usize) {
     let r = DEPTH_MEDIAN_RADIUS;
-    let mut window = [0.0f32; 2 * DEPTH_MEDIAN_RADIUS + 1];
-    for line in 0..count {
-        let base = line * line_step;
-        for x in 0..len {
-            let at = |k: usize| src.get(base + k * step).copied().filter(|v| v.is_finite() && *v > 0.0);
-            let Some(out) = dst.get_mut(base + x * step) else { return };
-            if at(x).is_none() {
-                *out = 0.0;
-                continue;
+    let row = |y: usize| src.get(y * w..(y + 1) * w).unwrap_or(&[]);
+    let dense = |y: usize| row(y).len() == w && row(y).iter().all(|v| is_depth(*v));
+    // one look at the whole plane first: the net's depth is dense
+    let all_dense = src.len() >= w * h && src.iter().take(w * h).all(|v| is_depth(*v));
+    for (y, out) in dst.chunks_exact_mut(w).take(h).enumerate() {
+        if y >= r && y + r < h && (all_dense || (y - r..=y + r).all(dense)) {
+            median_of_7_slices(std::array::from_fn(|k| row(y + k - r)), out);
+        } else {
+            for (x, o) in out.iter_mut().enumerate() {
+                *o = median_at(src, x, y, h, w);
             }
-            let mut n = 0;
-            for v in (x.saturating_sub(r)..(x + r + 1).min(len)).filter_map(at) {
-                if let Some(slot) = window.get_mut(n) {
-                    *slot = v;
-                    n += 1;
-                }
-            }
-            // insertion sort: a few comparisons for at most 2r + 1 values, where a general
-            // selection spent a third of the frame's CPU time
-            let valid = window.get_mut(..n).unwrap_or(&mut []);
-            for i in 1..valid.len() {
-                let mut j = i;
-                while j > 0 && valid.get(j - 1) > valid.get(j) {
-                    valid.swap(j - 1, j);
-                    j -= 1;
-                }
-            }
-            *out = valid.get(n / 2).copied().unwrap_or(0.0);
         }
     }
+}
+
+/// The depth median at one pixel, the general rule: the median of the valid (positive,
+/// finite) values among the 2r+1 pixels around pixel `x` of the line that starts at `base`
+/// in `src` (`len` pixels, `step` apart: 1 along a row, the row length along a column),
+/// the window cut at the line's ends; a pixel without depth stays without (the median does
+/// not fill holes). A row pass then a column pass is the separable approximation of the
+/// (2r+1)² median: nearly as robust to outliers, and linear instead of quadratic in r.
+fn median_at(src: &[f32], base: usize, x: usize, len: usize, step: usize) -> f32 {
+    let r = DEPTH_MEDIAN_RADIUS;
+    let at = |k: usize| src.get(base + k * step).copied().filter(|v| is_depth(*v));
+    if at(x).is_none() {
+        return 0.0;
+    }
+    let mut window = [0.0f32; MEDIAN_TAPS];
+    let mut n = 0;
+    for v in (x.saturating_sub(r)..(x + r + 1).min(len)).filter_map(at) {
+        if let Some(slot) = window.get_mut(n) {
+            *slot = v;
+            n += 1;
+        }
+    }
+    let valid = window.get_mut(..n).unwrap_or(&mut []);
+    valid.sort_unstable_by(f32::total_cmp);
+    valid.get(n / 2).copied().unwrap_or(0.0)
 }
 
 /// Reference points, intensities and Jacobians of the previous image at one level, from
@@ -394,7 +473,9 @@ fn prepare_reference(level: &mut Level, k: &[f32; 4], checkerboard: bool) {
     let mut used = 0;
     let mut slots = level.points.iter_mut().zip(level.intensity.iter_mut()).zip(level.jacobian.iter_mut());
     for y in 1..h.saturating_sub(1) {
-        for x in (1..w.saturating_sub(1)).filter(|x| !checkerboard || (x + y) % 2 == 0) {
+        // with the checkerboard, the first x of row y with x + y even, then every other one
+        let (first_x, step) = if checkerboard { (2 - y % 2, 2) } else { (1, 1) };
+        for x in (first_x..w.saturating_sub(1)).step_by(step) {
             let at = |dx: isize, dy: isize| -> f32 {
                 let i = (y as isize + dy) as usize * w + (x as isize + dx) as usize;
                 level.previous.get(i).copied().unwrap_or(0.0)
@@ -431,9 +512,10 @@ fn bilinear(img: &[f32], w: usize, h: usize, u: f32, v: f32) -> Option<f32> {
     let (x0, y0) = (u as usize, v as usize);
     let (fx, fy) = (u - x0 as f32, v - y0 as f32);
     let i = y0 * w + x0;
-    let (a, b) = (img.get(i)?, img.get(i + 1)?);
-    let (c, d) = (img.get(i + w)?, img.get(i + w + 1)?);
-    Some((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy)
+    let (&[a, b], &[c, d]) = (img.get(i..i + 2)?, img.get(i + w..i + w + 2)?) else { return None };
+    let top = a + (b - a) * fx;
+    let bottom = c + (d - c) * fx;
+    Some(top + (bottom - top) * fy)
 }
 
 /// Reference pixels summed in f32 before their sum joins the f64 totals: short f32 sums
@@ -482,14 +564,31 @@ impl ChunkSums {
     }
 }
 
+/// The sum of `values` in eight interleaved partial sums (which vectorise), then in f64.
+fn lane_sum(values: &[f32]) -> f64 {
+    let mut lanes = [0.0f32; 8];
+    let chunks = values.chunks_exact(8);
+    let tail: f32 = chunks.remainder().iter().sum();
+    for chunk in chunks {
+        for (lane, v) in lanes.iter_mut().zip(chunk) {
+            *lane += v;
+        }
+    }
+    lanes.iter().map(|v| f64::from(*v)).sum::<f64>() + f64::from(tail)
+}
+
 /// Warps every reference pixel with `cur_from_prev`; sums the Huber cost and, when
-/// `normal`, the weighted normal equations.
+/// `normal`, the weighted normal equations. Each warped pixel's cost is stored in a run of
+/// `CHUNK` and the run summed at its end (`lane_sum`): one running sum made every pixel wait
+/// for the previous pixel's addition.
 fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, normal: bool) -> Normal {
     let [fx, fy, cx, cy] = *k;
     let m = cur_from_prev.rotation.to_rotation_matrix().matrix().map(|v| v as f32);
     let t = cur_from_prev.translation.vector.map(|v| v as f32);
     let mut out = Normal::default();
     let mut chunk = ChunkSums::default();
+    let (mut warped, mut inliers, mut run) = (0usize, 0usize, 0usize);
+    let mut costs = [0.0f32; CHUNK];
     let refs = level.points.iter().zip(&level.intensity).zip(&level.jacobian).take(level.used);
     for ((p, i_prev), jac) in refs {
         let x = m.m11 * p[0] + m.m12 * p[1] + m.m13 * p[2] + t.x;
@@ -498,27 +597,34 @@ fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, norma
         if z < MIN_DEPTH_M {
             continue;
         }
-        let Some(i_cur) = bilinear(&level.current, level.width, level.height, fx * x / z + cx, fy * y / z + cy) else {
+        let inv_z = 1.0 / z;
+        let Some(i_cur) = bilinear(&level.current, level.width, level.height, fx * x * inv_z + cx, fy * y * inv_z + cy)
+        else {
             continue;
         };
         let res = i_cur - i_prev;
         let abs = res.abs();
-        out.warped += 1;
-        let weight = if abs <= HUBER {
-            out.inliers += 1;
-            out.cost += f64::from(0.5 * res * res);
-            1.0
-        } else {
-            out.cost += f64::from(HUBER * (abs - 0.5 * HUBER));
-            HUBER / abs
-        };
+        warped += 1;
+        let inlier = abs <= HUBER;
+        inliers += usize::from(inlier);
+        if let Some(cost) = costs.get_mut(run) {
+            *cost = if inlier { 0.5 * res * res } else { HUBER * (abs - 0.5 * HUBER) };
+        }
+        run += 1;
+        if run == CHUNK {
+            out.cost += lane_sum(&costs);
+            run = 0;
+        }
         if normal {
+            let weight = if inlier { 1.0 } else { HUBER / abs };
             chunk.add(jac, weight, res);
             if chunk.count == CHUNK {
                 chunk.flush_into(&mut out);
             }
         }
     }
+    out.cost += lane_sum(costs.get(..run).unwrap_or(&[]));
+    (out.warped, out.inliers) = (warped, inliers);
     if normal {
         chunk.flush_into(&mut out);
         out.h.fill_upper_triangle_with_lower_triangle();
@@ -651,6 +757,45 @@ mod tests {
         let (got, q) = a.align(&K, &network, &Isometry3::identity());
         assert!(!q.refined, "{q:?}");
         assert!(errors(&got, &network).0 < 1e-9, "{q:?}");
+    }
+
+    #[test]
+    fn the_median_network_sorts_every_order() {
+        // the zero-one principle: a comparator network that sorts every 0/1 input sorts all
+        for bits in 0u32..1 << MEDIAN_TAPS {
+            let v: [f32; MEDIAN_TAPS] = std::array::from_fn(|k| ((bits >> k) & 1) as f32);
+            let ones = bits.count_ones() as usize;
+            assert_eq!(median_of_7(v), if ones > MEDIAN_TAPS / 2 { 1.0 } else { 0.0 }, "{v:?}");
+        }
+    }
+
+    #[test]
+    fn the_fast_median_passes_equal_the_general_rule() {
+        let (w, h): (usize, usize) = (37, 23);
+        let mut depth: Vec<f32> =
+            (0..w * h).map(|i| 0.5 + (i.wrapping_mul(2_654_435_761) % 1000) as f32 / 250.0).collect();
+        // holes and bad values in a few rows, so both paths run
+        for (i, bad) in [(5 * w + 3, 0.0), (11 * w + 20, f32::NAN), (12 * w, -1.0), (22 * w + 36, f32::INFINITY)] {
+            depth[i] = bad;
+        }
+        let general = |src: &[f32], along_rows: bool| -> Vec<f32> {
+            (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, i / w);
+                    if along_rows {
+                        median_at(src, y * w, x, w, 1)
+                    } else {
+                        median_at(src, x, y, h, w)
+                    }
+                })
+                .collect()
+        };
+        let mut rows = vec![0.0; w * h];
+        median_rows(&depth, &mut rows, w, h);
+        assert_eq!(rows, general(&depth, true));
+        let mut columns = vec![0.0; w * h];
+        median_columns(&rows, &mut columns, w, h);
+        assert_eq!(columns, general(&rows, false));
     }
 
     #[test]

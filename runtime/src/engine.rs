@@ -612,11 +612,16 @@ impl Engine {
         let (sw, sh) = (frame.rgb.width as usize, frame.rgb.height as usize);
         let pose_from_depth = preprocess::pose_input_from_depth_input(sw, sh, dw, dh, pw, ph);
         let pose_current = &mut self.pose_current;
+        let aligner = &mut self.aligner;
         let depth = self.depth.job_mut().and_then(|job| {
             job.runner.with_input_mut(0, |rgb| {
                 preprocess::rgb_to_normalised_chw(&frame.rgb, dw, dh, rgb);
                 if pose_from_depth {
                     preprocess::halve_chw(rgb, dw, dh, 3, pose_current);
+                }
+                // the finest level of the aligner's grey (its pyramid waits for the refinement)
+                if let Some(aligner) = aligner.as_mut() {
+                    aligner.set_current_grey(rgb);
                 }
             })?;
             model_valid_depth_px = job.runner.with_input_mut(1, |sparse| {
@@ -681,8 +686,7 @@ impl Engine {
         let mut quality = AlignQuality::default();
         let mut prev_from_current = network;
         if let Some(aligner) = self.aligner.as_mut() {
-            // here, beside the depth graph, not before it starts: its own resampling of the frame
-            aligner.set_current_rgb(&frame.rgb);
+            aligner.finish_current_pyramid();
         }
         if let (Some(aligner), true, Some(_)) = (self.aligner.as_mut(), admission.use_previous, pose) {
             if aligner.has_previous() {
