@@ -26,13 +26,8 @@ use crate::frame::{Intrinsics, SparseDepth};
 /// on a simulated hand-held room (0.117° against 0.029° per frame, 150 frames of a training
 /// sequence; TUM fr1_xyz and 7-Scenes unchanged within 0.005°).
 pub const LEVELS: usize = 4;
-/// Gauss–Newton iterations per level, finest first (the loop runs coarsest first). More at
-/// the two coarse levels, where an iteration is cheap, than [4, 10, 6, 4] before: fast motion
-/// (a simulated aerial room, ~4° and 6 cm per frame) converges there, 4.55 → 2.32 mm and
-/// 0.109° → 0.080° per frame; over the training sequences (six simulated, 100 frames each,
-/// and 200 of 7-Scenes, paper protocol) the geometric mean went 2.32 → 2.12 mm and
-/// 0.047° → 0.043°, with fewer pixel-iterations in all (the second level gave 2 back).
-pub const ITERATIONS: [u32; LEVELS] = [4, 8, 10, 6];
+/// Gauss–Newton iterations per level, finest first (the loop runs coarsest first).
+pub const ITERATIONS: [u32; LEVELS] = [4, 10, 6, 4];
 /// The finest level takes every other pixel as a reference pixel, in a checkerboard, and
 /// still warps them into its full image (its depth is the second level's median anyway): half
 /// the finest level's cost. Measured on training sequences (100 frames each, simulated
