@@ -354,8 +354,8 @@ fn is_depth(v: f32) -> bool {
 
 /// The median of seven values by a sorting network (16 compare-exchanges, Knuth's; the
 /// compiler drops the ones that do not reach the middle): no branch, so it vectorises
-/// across pixels — an insertion sort's data-dependent branches made this median most of
-/// the refinement's fixed cost.
+/// across pixels. An insertion sort, with a branch per comparison on the data, had made
+/// this median about a third of the refinement's time (docs/latency.md, "Pose refinement").
 #[inline(always)]
 fn median_of_7(v: [f32; MEDIAN_TAPS]) -> f32 {
     #[inline(always)]
@@ -574,8 +574,8 @@ fn lane_sum(values: &[f32]) -> f64 {
 
 /// Warps every reference pixel with `cur_from_prev`; sums the Huber cost and, when
 /// `normal`, the weighted normal equations. Each warped pixel's cost is stored in a run of
-/// `CHUNK` and the run summed at its end (`lane_sum`): one running sum made every pixel wait
-/// for the previous pixel's addition.
+/// `CHUNK` and the run summed at its end (`lane_sum`), so no pixel waits on the previous
+/// one's addition.
 fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, normal: bool) -> Normal {
     let [fx, fy, cx, cy] = *k;
     let m = cur_from_prev.rotation.to_rotation_matrix().matrix().map(|v| v as f32);
