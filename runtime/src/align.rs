@@ -19,7 +19,7 @@
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
-use crate::frame::{Intrinsics, SparseDepth};
+use crate::frame::{is_valid_metres, Intrinsics, SparseDepth};
 
 /// Pyramid levels: the depth input resolution and three halvings (320×240 → … → 40×30). The
 /// finest level is twice the pose graph's input: at 160×120 the rotation came out 4× worse
@@ -236,13 +236,13 @@ impl DirectAligner {
             let pairs = row.chunks_exact_mut(2).zip(raw.chunks_exact(2));
             for ((out, z), m) in pairs.zip(coarse) {
                 if let ([o0, o1], [z0, z1]) = (out, z) {
-                    *o0 = if is_depth(*z0) { *m } else { 0.0 };
-                    *o1 = if is_depth(*z1) { *m } else { 0.0 };
+                    *o0 = if is_valid_metres(*z0) { *m } else { 0.0 };
+                    *o1 = if is_valid_metres(*z1) { *m } else { 0.0 };
                 }
             }
             if fw % 2 == 1 {
                 if let (Some(o), Some(z)) = (row.last_mut(), raw.last()) {
-                    *o = if is_depth(*z) { coarse.last().copied().unwrap_or(0.0) } else { 0.0 };
+                    *o = if is_valid_metres(*z) { coarse.last().copied().unwrap_or(0.0) } else { 0.0 };
                 }
             }
         }
@@ -346,12 +346,6 @@ fn level_intrinsics(k: &Intrinsics, l: usize) -> [f32; 4] {
 /// Pixels in the depth median's window.
 const MEDIAN_TAPS: usize = 2 * DEPTH_MEDIAN_RADIUS + 1;
 
-/// Whether a depth takes part in the median.
-#[inline(always)]
-fn is_depth(v: f32) -> bool {
-    v.is_finite() && v > 0.0
-}
-
 /// The median of seven values by a sorting network (16 compare-exchanges, Knuth's; the
 /// compiler drops the ones that do not reach the middle): no branch, so it vectorises
 /// across pixels. An insertion sort, with a branch per comparison on the data, had made
@@ -401,7 +395,7 @@ fn median_of_7_slices(taps: [&[f32]; MEDIAN_TAPS], dst: &mut [f32]) {
 fn median_rows(src: &[f32], dst: &mut [f32], w: usize, h: usize) {
     let r = DEPTH_MEDIAN_RADIUS;
     for (y, (row, out)) in src.chunks_exact(w).zip(dst.chunks_exact_mut(w)).take(h).enumerate() {
-        let fast = w >= MEDIAN_TAPS && row.iter().all(|v| is_depth(*v));
+        let fast = w >= MEDIAN_TAPS && row.iter().all(|v| is_valid_metres(*v));
         if fast {
             let inner = w - 2 * r;
             let taps = std::array::from_fn(|k| row.get(k..k + inner).unwrap_or(&[]));
@@ -421,9 +415,9 @@ fn median_rows(src: &[f32], dst: &mut [f32], w: usize, h: usize) {
 fn median_columns(src: &[f32], dst: &mut [f32], w: usize, h: usize) {
     let r = DEPTH_MEDIAN_RADIUS;
     let row = |y: usize| src.get(y * w..(y + 1) * w).unwrap_or(&[]);
-    let dense = |y: usize| row(y).len() == w && row(y).iter().all(|v| is_depth(*v));
+    let dense = |y: usize| row(y).len() == w && row(y).iter().all(|v| is_valid_metres(*v));
     // one look at the whole plane first: the net's depth is dense
-    let all_dense = src.len() >= w * h && src.iter().take(w * h).all(|v| is_depth(*v));
+    let all_dense = src.len() >= w * h && src.iter().take(w * h).all(|v| is_valid_metres(*v));
     for (y, out) in dst.chunks_exact_mut(w).take(h).enumerate() {
         if y >= r && y + r < h && (all_dense || (y - r..=y + r).all(dense)) {
             median_of_7_slices(std::array::from_fn(|k| row(y + k - r)), out);
@@ -443,7 +437,7 @@ fn median_columns(src: &[f32], dst: &mut [f32], w: usize, h: usize) {
 /// (2r+1)² median: nearly as robust to outliers, and linear instead of quadratic in r.
 fn median_at(src: &[f32], base: usize, x: usize, len: usize, step: usize) -> f32 {
     let r = DEPTH_MEDIAN_RADIUS;
-    let at = |k: usize| src.get(base + k * step).copied().filter(|v| is_depth(*v));
+    let at = |k: usize| src.get(base + k * step).copied().filter(|v| is_valid_metres(*v));
     if at(x).is_none() {
         return 0.0;
     }
