@@ -119,8 +119,7 @@ impl SamplePassThrough {
     }
 
     /// [`Self::gate_and_spread`] compiled for AVX2: its loops vectorise 8 lanes wide instead
-    /// of SSE2's 4 (640×480, 7 % samples: 0.85 ms in criterion, the SSE2 build 1.2 ms in a plain
-    /// timing loop); no operation is reordered, so the same values (a test).
+    /// of SSE2's 4; no operation is reordered, so the same values (a test).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn gate_and_spread_avx2(
@@ -148,18 +147,15 @@ impl SamplePassThrough {
         let mut histogram = [0u32; BINS + 1];
         let bin_width = GATE_NONE / BINS as f32;
         for (y, row) in depth.chunks_exact(w).take(h).enumerate() {
-            let samples = self.samples.get_mut(..w).unwrap_or(&mut []);
-            sample_row(sparse, y, samples);
-            for (&s, &d) in samples.iter().zip(row) {
-                if s > 0.0 {
-                    let relative = (s / d.max(MIN_DEPTH_M) - 1.0).abs();
-                    // a NaN depth counts as the floor (`max` ignores NaN), as training's `fmax`
-                    let bin = if relative < GATE_NONE { ((relative / bin_width) as usize).min(BINS - 1) } else { BINS };
-                    if let Some(count) = histogram.get_mut(bin) {
-                        *count += 1;
-                    }
+            for_each_sample(sparse, y, w, |x, s| {
+                let d = row.get(x).copied().unwrap_or(f32::NAN);
+                let relative = (s / d.max(MIN_DEPTH_M) - 1.0).abs();
+                // a NaN depth counts as the floor (`max` ignores NaN), as training's `fmax`
+                let bin = if relative < GATE_NONE { ((relative / bin_width) as usize).min(BINS - 1) } else { BINS };
+                if let Some(count) = histogram.get_mut(bin) {
+                    *count += 1;
                 }
-            }
+            });
         }
         let total: u32 = histogram.iter().sum();
         if total == 0 {
@@ -257,6 +253,51 @@ fn avx2_available() -> bool {
     #[cfg(not(target_arch = "x86_64"))]
     {
         false
+    }
+}
+
+/// Calls `f(x, metres)` for every valid sample of row `y` (`w` pixels) of `sparse`, in order.
+#[inline(always)]
+fn for_each_sample(sparse: &SparseDepth<'_>, y: usize, w: usize, mut f: impl FnMut(usize, f32)) {
+    let start = y * sparse.stride_px;
+    match sparse.pixels {
+        DepthPixels::U16 { data, scale } => {
+            let per_raw = 1.0 / scale;
+            let row = data.get(start..start + w).unwrap_or(&[]);
+            for_each_where(row, |&raw| raw != 0, |x, &raw| f(x, f32::from(raw) * per_raw));
+        }
+        DepthPixels::F32Metres { data } => {
+            let row = data.get(start..start + w).unwrap_or(&[]);
+            for_each_where(row, |&d| is_valid_metres(d), |x, &d| f(x, d));
+        }
+    }
+}
+
+/// Calls `f(x, &row[x])` wherever `valid(&row[x])`, in order: a mask of 64 pixels at a time,
+/// then its set bits. A branch per pixel would be a coin toss on sparse input (the gate's loop
+/// took a third of the pass-through's time with one).
+#[inline(always)]
+fn for_each_where<T>(row: &[T], valid: impl Fn(&T) -> bool, mut f: impl FnMut(usize, &T)) {
+    // bytes that are 0 or 1, times this, gather their low bits into the top byte
+    const GATHER: u64 = 0x0102_0408_1020_4080;
+    for (c, chunk) in row.chunks(64).enumerate() {
+        let mut flags = [0u8; 64];
+        for (flag, v) in flags.iter_mut().zip(chunk) {
+            *flag = u8::from(valid(v));
+        }
+        let mut mask = 0u64;
+        for (j, bytes) in flags.chunks_exact(8).enumerate() {
+            let mut word = [0u8; 8];
+            word.copy_from_slice(bytes);
+            mask |= (u64::from_le_bytes(word).wrapping_mul(GATHER) >> 56) << (8 * j);
+        }
+        while mask != 0 {
+            let k = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            if let Some(v) = chunk.get(k) {
+                f(c * 64 + k, v);
+            }
+        }
     }
 }
 
@@ -442,6 +483,20 @@ mod tests {
             [((16, 3), 1.556_816), ((15, 20), 1.410_993_8), ((0, 0), 0.979_449_15), ((29, 39), 2.280_223)]
         {
             assert!((depth[y * w + x] - want).abs() < 1e-5, "({y}, {x}): {}", depth[y * w + x]);
+        }
+    }
+
+    #[test]
+    fn the_mask_walk_visits_exactly_the_valid_pixels_in_order() {
+        // lengths around the 64-pixel chunks, patterns from none to every pixel
+        for len in [0usize, 1, 7, 8, 63, 64, 65, 130, 640] {
+            for modulus in [1usize, 2, 3, 13, 64, 1000] {
+                let row: Vec<u32> = (0..len).map(|i| u32::from((i * 7 + 3) % modulus == 0)).collect();
+                let mut seen = Vec::new();
+                for_each_where(&row, |&v| v != 0, |x, &v| seen.push((x, v)));
+                let want: Vec<(usize, u32)> = row.iter().copied().enumerate().filter(|&(_, v)| v != 0).collect();
+                assert_eq!(seen, want, "len {len}, every {modulus}th");
+            }
         }
     }
 
