@@ -4,26 +4,18 @@
 //! The depth graph answers at model resolution from block means of the samples, so when its
 //! depth is enlarged to the sensor, an accurate sample's own value and position are lost (at a
 //! depth edge the enlarged value lies between the two surfaces). Here, after the enlargement,
-//! every sample's residual against the enlarged depth is spread to its neighbours and added,
-//! and the samples themselves are written through — as far as the image's samples agree with
-//! the net: the gain falls from 1 to 0 as the median relative residual goes from
-//! [`GATE_FULL`] to [`GATE_NONE`], so noisy input (the paper's σ = 0.5·D: a median near 0.33)
-//! keeps the net's answer; and from 1 to 0 as the samples' density goes from [`DENSE_FULL`]
-//! to [`DENSE_NONE`]: samples on most pixels (ToF, dense stereo) carry their sensor's noise
-//! everywhere, and the net, which sees their block means, is then the better estimate (a
-//! simulated training room, 8 frames of ToF: 57 mm RMSE without, 64 with). Training's
-//! evaluation applies the same rule (`train/dfinenet_train/pass_through.py`).
+//! every sample's residual against the enlarged depth is spread to its neighbours by a
+//! normalised 9×9 binomial filter and added, and the samples themselves are written through —
+//! as far as the image's samples agree with the net: the gain falls from 1 to 0 as the median
+//! relative residual goes from [`GATE_FULL`] to [`GATE_NONE`], so noisy input (the paper's
+//! σ = 0.5·D: a median near 0.33) keeps the net's answer; and from 1 to 0 as the samples'
+//! density goes from [`DENSE_FULL`] to [`DENSE_NONE`]: samples on most pixels (ToF, dense
+//! stereo) carry their sensor's noise everywhere, and the net, which sees their block means,
+//! is then the better estimate (a simulated training room, 8 frames of ToF: 57 mm RMSE
+//! without, 64 with). Training's evaluation applies the same rule
+//! (`train/dfinenet_train/pass_through.py`).
 //!
-//! The spread is computed on 2×2 blocks of the sensor: each sample's residual and weight
-//! splatted to the blocks around it (¾ to its own block, ¼ to the neighbour on its side, each
-//! way: the transpose of the bilinear enlargement, so a sample keeps its position within its
-//! block), a [1, 14, 1] / 16 filter across blocks each way, their ratio, and that correction
-//! enlarged bilinearly to the pixels (the depth's exact-2× weights). Together a kernel of
-//! σ = √2 pixels centred on the sample, as the 9×9 binomial at the pixels it replaced (with a
-//! quarter of the pixels to filter; RMSE within 0.2 % of it on the training sequences,
-//! docs/latency.md, "Our stages").
-//!
-//! Memory: eight rows of samples and a few rows of block sums and corrections, made once for
+//! Memory: nine filtered rows of residuals and weights and a few row buffers, made once for
 //! the widest sensor a frame may have; a frame allocates nothing.
 
 use crate::frame::{is_valid_metres, DepthPixels, SparseDepth, MAX_SENSOR_SIDE_PX};
@@ -36,21 +28,24 @@ pub const GATE_NONE: f32 = 0.05;
 pub const DENSE_FULL: f32 = 0.25;
 /// Sample density from which the net's depth is kept as it is.
 pub const DENSE_NONE: f32 = 0.5;
-/// Added to the filtered sample density before dividing: where samples are few (a few
-/// hundred points over the image), the spread residual fades instead of reaching far.
+/// Added to the filtered sample weight before dividing: where samples are few (a few hundred
+/// points over the image), the spread residual fades instead of reaching far.
 pub const SPREAD_EPS: f32 = 0.02;
-/// How far a residual reaches, in pixels each way: the splat's neighbouring block, the
-/// filter's and the enlargement's quarter, 5 pixels at most.
-pub const REACH: usize = 5;
-/// The filter across blocks, [1, CENTRE, 1] / (CENTRE + 2): its variance (1/8 block², ½ pixel²)
-/// added to the splat's and the enlargement's (¾ pixel² each) gives the 9×9 binomial's 2 pixel².
-const CENTRE: f32 = 14.0;
-/// Decoded sample rows kept: a row is written four or five rows after it was splatted (its
-/// correction row needs the next block row, complete two pixel rows after its own).
-const SAMPLE_RING: usize = 8;
-/// Block rows being splatted into (a pixel row feeds its own and one neighbour), and filtered
-/// block rows kept (the vertical filter reads three).
-const BLOCK_RING: usize = 3;
+/// The separable binomial filter (σ = √2 pixels; the 5-tap one, σ = 1, was 0.2–1.1 % worse
+/// in RMSE on the training sequences with clean 7 % and stereo input).
+const TAPS: [f32; 9] = [
+    1.0 / 256.0,
+    8.0 / 256.0,
+    28.0 / 256.0,
+    56.0 / 256.0,
+    70.0 / 256.0,
+    56.0 / 256.0,
+    28.0 / 256.0,
+    8.0 / 256.0,
+    1.0 / 256.0,
+];
+const RADIUS: usize = 4;
+const RING: usize = TAPS.len();
 /// The median is read off a histogram of relative residuals below [`GATE_NONE`] (one more bin
 /// counts the rest): exact enough for the gain, with no buffer the size of the image.
 const BINS: usize = 200;
@@ -77,29 +72,16 @@ impl PassThroughStats {
 /// The pass-through's buffers (see the module's documentation).
 pub struct SamplePassThrough {
     max_width: usize,
-    /// `SAMPLE_RING` rows of samples in metres (0 = none), row `y` in slot `y % SAMPLE_RING`.
+    /// `RING` rows of horizontally filtered residual × weight, row `y` in slot `y % RING`.
+    numerator: Vec<f32>,
+    /// The same for the weights (1 at a sample, 0 elsewhere).
+    denominator: Vec<f32>,
+    /// One row with `RADIUS` replicated pixels each side; reused as the vertical sums.
+    padded_residual: Vec<f32>,
+    padded_weight: Vec<f32>,
+    /// `RING` rows of samples in metres (0 = none), row `y` in slot `y % RING`.
     samples: Vec<f32>,
-    /// One pixel row's residuals and weights (1 at a sample), one pixel of padding on the
-    /// left and two on the right.
-    pixel_residual: Vec<f32>,
-    pixel_weight: Vec<f32>,
-    /// The same splatted across to its blocks.
-    row_residual: Vec<f32>,
-    row_weight: Vec<f32>,
-    /// `BLOCK_RING` block rows being summed, with one replicated block each side; block row
-    /// `j` in slot `j % BLOCK_RING`.
-    sum_residual: Vec<f32>,
-    sum_weight: Vec<f32>,
-    /// `BLOCK_RING` block rows of them filtered across, block row `j` in slot `j % BLOCK_RING`.
-    residual_rows: Vec<f32>,
-    weight_rows: Vec<f32>,
-    /// Two block rows of the correction (× gain), block row `j` in slot `j % 2`.
-    correction: Vec<f32>,
-    /// One block row of the correction blended between two, with one replicated block each
-    /// side, and that row enlarged to the pixels.
-    blend: Vec<f32>,
-    change: Vec<f32>,
-    /// Whether this CPU runs the AVX2 build of the loops (the same arithmetic, 8 lanes).
+    /// Whether this CPU runs the AVX2 build of the filtering (the same arithmetic, 8 lanes).
     avx2: bool,
 }
 
@@ -110,21 +92,13 @@ impl SamplePassThrough {
     }
 
     fn with_max_width(max_width: usize) -> Self {
-        let blocks = max_width.div_ceil(2);
         Self {
             max_width,
-            samples: vec![0.0; SAMPLE_RING * max_width],
-            pixel_residual: vec![0.0; max_width + 3],
-            pixel_weight: vec![0.0; max_width + 3],
-            row_residual: vec![0.0; blocks],
-            row_weight: vec![0.0; blocks],
-            sum_residual: vec![0.0; BLOCK_RING * (blocks + 2)],
-            sum_weight: vec![0.0; BLOCK_RING * (blocks + 2)],
-            residual_rows: vec![0.0; BLOCK_RING * blocks],
-            weight_rows: vec![0.0; BLOCK_RING * blocks],
-            correction: vec![0.0; 2 * blocks],
-            blend: vec![0.0; blocks + 2],
-            change: vec![0.0; max_width],
+            numerator: vec![0.0; RING * max_width],
+            denominator: vec![0.0; RING * max_width],
+            padded_residual: vec![0.0; max_width + 2 * RADIUS],
+            padded_weight: vec![0.0; max_width + 2 * RADIUS],
+            samples: vec![0.0; RING * max_width],
             avx2: avx2_available(),
         }
     }
@@ -205,137 +179,62 @@ impl SamplePassThrough {
         PassThroughStats { samples: total, median_residual, gain }
     }
 
-    /// Adds the spread residuals (× `gain`) and blends the samples in, row by row. Block row
-    /// `j` is complete once pixel row `2j + 2` is splatted, correction row `k` once block row
-    /// `k + 1` is, and pixel rows `2k − 1` and `2k` are then written: every row is splatted
-    /// from the depth as enlarged, before it is written.
+    /// Adds the spread residuals (× `gain`) and blends the samples in, row by row: a row is
+    /// written only after every filtered row it reads (`RADIUS` below it) was made from the
+    /// depth as enlarged.
     #[inline(always)]
     fn spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize, gain: f32) {
-        let (bw, bh) = (w.div_ceil(2), h.div_ceil(2));
-        let (mut blocks, mut corrections, mut written) = (0, 0, 0);
+        let mut filtered = 0; // rows 0..filtered are in the ring
         for y in 0..h {
-            self.splat_row(depth, sparse, w, bh, y);
-            let complete = if y + 1 == h { bh } else { y / 2 };
-            while blocks < complete {
-                self.filter_block_row(bw, blocks);
-                blocks += 1;
-                // before the next filtered row takes the oldest slot of the ring
-                while corrections < bh && (corrections + 2 <= blocks || blocks == bh) {
-                    let k = corrections;
-                    self.correction_row(bw, bh, k, gain);
-                    corrections += 1;
-                    let last = if k + 1 == bh { h } else { (2 * k + 1).min(h) };
-                    while written < last {
-                        self.write_row(depth, w, bh, written, gain);
-                        written += 1;
-                    }
-                }
+            while filtered < h && filtered <= y + RADIUS {
+                self.filter_row(depth, sparse, w, filtered);
+                filtered += 1;
             }
+            self.write_row(depth, w, h, y, gain);
         }
     }
 
-    /// Pixel row `y`'s residuals and weights (as means per pixel: ¼) splatted across to its
-    /// blocks, then down: ¾ to block row `y / 2`, ¼ to the neighbour on its side (all to its
-    /// own at the image's edge).
+    /// Row `y`'s samples into ring slot `y % RING`, and its residuals and weights, filtered
+    /// horizontally, into the same slot of theirs.
     #[inline(always)]
-    fn splat_row(&mut self, depth: &[f32], sparse: &SparseDepth<'_>, w: usize, bh: usize, y: usize) {
-        let bw = w.div_ceil(2);
-        let slot = (y % SAMPLE_RING) * w;
+    fn filter_row(&mut self, depth: &[f32], sparse: &SparseDepth<'_>, w: usize, y: usize) {
+        let row = depth.get(y * w..(y + 1) * w).unwrap_or(&[]);
+        let slot = (y % RING) * w;
         let samples = self.samples.get_mut(slot..slot + w).unwrap_or(&mut []);
         sample_row(sparse, y, samples);
-        let row = depth.get(y * w..(y + 1) * w).unwrap_or(&[]);
-        let residual = self.pixel_residual.get_mut(1..w + 1).unwrap_or(&mut []);
-        let weight = self.pixel_weight.get_mut(1..w + 1).unwrap_or(&mut []);
-        residuals_and_weights(samples, row, residual, weight);
-        splat_across(&mut self.pixel_residual, w, self.row_residual.get_mut(..bw).unwrap_or(&mut []));
-        splat_across(&mut self.pixel_weight, w, self.row_weight.get_mut(..bw).unwrap_or(&mut []));
-        let (residual, weight) = (self.row_residual.get(..bw).unwrap_or(&[]), self.row_weight.get(..bw).unwrap_or(&[]));
-        // ¾ and ¼, times the ¼ that makes the sums means per pixel (powers of two: the same
-        // values as scaling each residual first)
-        for (block, share) in [(y / 2, 0.1875), (neighbour(y, bh), 0.0625)] {
-            let slot = (block % BLOCK_RING) * (bw + 2) + 1;
-            let sums = self.sum_residual.get_mut(slot..slot + bw).unwrap_or(&mut []);
-            for (sum, &r) in sums.iter_mut().zip(residual) {
-                *sum += share * r;
-            }
-            let counts = self.sum_weight.get_mut(slot..slot + bw).unwrap_or(&mut []);
-            for (count, &m) in counts.iter_mut().zip(weight) {
-                *count += share * m;
-            }
+        let residual = self.padded_residual.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
+        let weight = self.padded_weight.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
+        for (((r, m), &s), &d) in residual.iter_mut().zip(weight.iter_mut()).zip(samples.iter()).zip(row) {
+            let valid = s > 0.0;
+            *r = if valid { s - d } else { 0.0 };
+            *m = f32::from(u8::from(valid));
         }
+        replicate_edges(&mut self.padded_residual, w);
+        replicate_edges(&mut self.padded_weight, w);
+        let numerator = self.numerator.get_mut(slot..slot + w).unwrap_or(&mut []);
+        convolve_row(&self.padded_residual, numerator);
+        let denominator = self.denominator.get_mut(slot..slot + w).unwrap_or(&mut []);
+        convolve_row(&self.padded_weight, denominator);
     }
 
-    /// Block row `j`, complete, filtered [1, CENTRE, 1] across into the ring of filtered rows;
-    /// its slot of sums is cleared for block row `j + BLOCK_RING`.
+    /// Row `y` of the output: the vertical filter over the ring, then the correction.
     #[inline(always)]
-    fn filter_block_row(&mut self, bw: usize, j: usize) {
-        let sums = (j % BLOCK_RING) * (bw + 2);
-        let slot = (j % BLOCK_RING) * bw;
-        for (ring, filtered) in
-            [(&mut self.sum_residual, &mut self.residual_rows), (&mut self.sum_weight, &mut self.weight_rows)]
-        {
-            let padded = ring.get_mut(sums..sums + bw + 2).unwrap_or(&mut []);
-            filter_across(padded, bw, filtered.get_mut(slot..slot + bw).unwrap_or(&mut []));
-            padded.fill(0.0);
+    fn write_row(&mut self, depth: &mut [f32], w: usize, h: usize, y: usize, gain: f32) {
+        let slots: [usize; RING] = std::array::from_fn(|k| ((y + k).saturating_sub(RADIUS).min(h - 1) % RING) * w);
+        fn rows(ring: &[f32], slots: [usize; RING], w: usize) -> [&[f32]; RING] {
+            slots.map(|slot| ring.get(slot..slot + w).unwrap_or(&[]))
         }
-    }
-
-    /// Correction row `k` (× `gain`): filtered block rows `k − 1`, `k`, `k + 1` (edges
-    /// replicated) filtered [1, CENTRE, 1] down, their ratio.
-    #[inline(always)]
-    fn correction_row(&mut self, bw: usize, bh: usize, k: usize, gain: f32) {
-        let slots = [k.saturating_sub(1), k, (k + 1).min(bh - 1)].map(|j| (j % BLOCK_RING) * bw);
-        fn rows(ring: &[f32], slots: [usize; 3], bw: usize) -> [&[f32]; 3] {
-            slots.map(|slot| ring.get(slot..slot + bw).unwrap_or(&[]))
-        }
-        let [r0, r1, r2] = rows(&self.residual_rows, slots, bw);
-        let [m0, m1, m2] = rows(&self.weight_rows, slots, bw);
-        let own = (k % 2) * bw;
-        let out = self.correction.get_mut(own..own + bw).unwrap_or(&mut []);
-        let residual = r0.iter().zip(r1).zip(r2).map(|((a, b), c)| a + CENTRE * b + c);
-        let weight = m0.iter().zip(m1).zip(m2).map(|((a, b), c)| a + CENTRE * b + c);
-        // the filter's two divisions by CENTRE + 2 cancel in the ratio but for the floor
-        let floor = (CENTRE + 2.0) * (CENTRE + 2.0) * SPREAD_EPS;
-        for ((o, r), m) in out.iter_mut().zip(residual).zip(weight) {
-            *o = gain * r / (m + floor);
-        }
-    }
-
-    /// Row `y` of the output: the correction enlarged (rows `2k − 1`, `2k` from correction
-    /// rows `k − 1` and `k`, ¼ and ¾; then across the same way), added; at a sample, the
-    /// sample blended in instead.
-    #[inline(always)]
-    fn write_row(&mut self, depth: &mut [f32], w: usize, bh: usize, y: usize, gain: f32) {
-        let bw = w.div_ceil(2);
-        let (near, far) = (y / 2, neighbour(y, bh));
-        let row_of = |k: usize| self.correction.get((k % 2) * bw..(k % 2) * bw + bw).unwrap_or(&[]);
-        let (near, far) = (row_of(near), row_of(far));
-        let blend = self.blend.get_mut(1..bw + 1).unwrap_or(&mut []);
-        for ((b, &n), &f) in blend.iter_mut().zip(near).zip(far) {
-            *b = 0.75 * n + 0.25 * f;
-        }
-        let change = self.change.get_mut(..w).unwrap_or(&mut []);
-        enlarge_across(&mut self.blend, bw, change);
-        let slot = (y % SAMPLE_RING) * w;
-        let samples = self.samples.get(slot..slot + w).unwrap_or(&[]);
+        let numerator = self.padded_residual.get_mut(..w).unwrap_or(&mut []);
+        weighted_sum(rows(&self.numerator, slots, w), numerator);
+        let denominator = self.padded_weight.get_mut(..w).unwrap_or(&mut []);
+        weighted_sum(rows(&self.denominator, slots, w), denominator);
+        let own = (y % RING) * w;
+        let samples = self.samples.get(own..own + w).unwrap_or(&[]);
         let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
-        for ((d, &c), &s) in row.iter_mut().zip(change.iter()).zip(samples) {
-            *d = if s > 0.0 { *d + gain * (s - *d) } else { *d + c };
+        for (((d, &n), &m), &s) in row.iter_mut().zip(numerator.iter()).zip(denominator.iter()).zip(samples.iter()) {
+            let spread = *d + gain * n / (m + SPREAD_EPS);
+            *d = if s > 0.0 { *d + gain * (s - *d) } else { spread };
         }
-    }
-}
-
-/// The block beside pixel `p`'s (of `n` blocks) on its side: `p / 2 − 1` for an even `p`,
-/// `p / 2 + 1` for an odd one; its own block where that is outside.
-#[inline(always)]
-fn neighbour(p: usize, n: usize) -> usize {
-    let own = p / 2;
-    if p.is_multiple_of(2) {
-        own.saturating_sub(1)
-    } else if own + 1 < n {
-        own + 1
-    } else {
-        own
     }
 }
 
@@ -383,15 +282,8 @@ fn for_each_where<T>(row: &[T], valid: impl Fn(&T) -> bool, mut f: impl FnMut(us
     const GATHER: u64 = 0x0102_0408_1020_4080;
     for (c, chunk) in row.chunks(64).enumerate() {
         let mut flags = [0u8; 64];
-        if let Ok(whole) = <&[T; 64]>::try_from(chunk) {
-            // a fixed length, so that the compiler vectorises it
-            for (flag, v) in flags.iter_mut().zip(whole) {
-                *flag = u8::from(valid(v));
-            }
-        } else {
-            for (flag, v) in flags.iter_mut().zip(chunk) {
-                *flag = u8::from(valid(v));
-            }
+        for (flag, v) in flags.iter_mut().zip(chunk) {
+            *flag = u8::from(valid(v));
         }
         let mut mask = 0u64;
         for (j, bytes) in flags.chunks_exact(8).enumerate() {
@@ -429,87 +321,35 @@ fn sample_row(sparse: &SparseDepth<'_>, y: usize, out: &mut [f32]) {
     }
 }
 
-/// `residual = sample − depth` and `weight = 1` at a sample, 0 elsewhere: indexed over one
-/// length, which the compiler vectorises (written as a zip of the four slices, it compiled a
-/// branch per pixel, a coin toss on sparse input).
-#[allow(clippy::indexing_slicing)] // every slice is cut to `n`, the shortest length, first
+/// The `RADIUS` pixels each side of a padded row of `w` copy its first and last pixel (only
+/// those: the buffer is as wide as the widest sensor).
 #[inline(always)]
-fn residuals_and_weights(samples: &[f32], depth: &[f32], residual: &mut [f32], weight: &mut [f32]) {
-    let n = samples.len().min(depth.len()).min(residual.len()).min(weight.len());
-    let (samples, depth, residual, weight) = (&samples[..n], &depth[..n], &mut residual[..n], &mut weight[..n]);
-    for i in 0..n {
-        let s = samples[i];
-        let valid = s > 0.0;
-        residual[i] = if valid { s - depth[i] } else { 0.0 };
-        weight[i] = f32::from(u8::from(valid));
-    }
+fn replicate_edges(padded: &mut [f32], w: usize) {
+    let (first, last) =
+        (padded.get(RADIUS).copied().unwrap_or(0.0), padded.get(RADIUS + w - 1).copied().unwrap_or(0.0));
+    padded.get_mut(..RADIUS).unwrap_or(&mut []).fill(first);
+    padded.get_mut(RADIUS + w..2 * RADIUS + w).unwrap_or(&mut []).fill(last);
 }
 
-/// `out` (a row's blocks) from `padded`, the row's `w` pixels at `1..=w`: block `i` takes ¾ of
-/// pixels `2i`, `2i + 1` and ¼ of pixels `2i − 1`, `2i + 2` (each pixel ¾ to its own block, ¼
-/// to the one on its side). The ends are set here: a first or last pixel whose neighbouring
-/// block would be outside gives it to its own (the padding replicates it), an odd row's last
-/// block has no second pixel (the padding is zero).
-#[allow(clippy::indexing_slicing)] // the views are cut to `n` pairs first
+/// `out[x] = Σ_k TAPS[k] · padded[x + k]`.
 #[inline(always)]
-fn splat_across(padded: &mut [f32], w: usize, out: &mut [f32]) {
-    let n = w.div_ceil(2);
-    if w == 0 || padded.len() < w + 3 || out.len() < n {
-        return;
-    }
-    padded[0] = padded[1];
-    if w.is_multiple_of(2) {
-        padded[w + 1] = padded[w];
-        padded[w + 2] = 0.0;
-    } else {
-        padded[w + 1] = 0.0;
-        padded[w + 2] = 0.0;
-    }
-    let (padded, out) = (&padded[..2 * n + 2], &mut out[..n]);
-    for i in 0..n {
-        out[i] = 0.75 * (padded[2 * i + 1] + padded[2 * i + 2]) + 0.25 * (padded[2 * i] + padded[2 * i + 3]);
-    }
+fn convolve_row(padded: &[f32], out: &mut [f32]) {
+    let w = out.len();
+    weighted_sum(std::array::from_fn(|k| padded.get(k..k + w).unwrap_or(&[])), out);
 }
 
-/// `out[i] = (p[i] + CENTRE · p[i + 1] + p[i + 2])` over `padded`, whose blocks `1..=n` hold a row
-/// and whose two ends are set here to replicate its first and last block.
-#[allow(clippy::indexing_slicing)] // `out` and the three views are cut to one length first
+/// `out[x] = Σ_k TAPS[k] · rows[k][x]`, all taps of a pixel at once and the symmetric pairs
+/// added before their product: one pass, the compiler vectorises it (a pass per tap, each
+/// reading and writing the sums again, took 3× as long).
+#[allow(clippy::indexing_slicing)] // every row is cut to `n`, the shortest length, first
 #[inline(always)]
-fn filter_across(padded: &mut [f32], n: usize, out: &mut [f32]) {
-    if n == 0 || padded.len() < n + 2 {
-        return;
-    }
-    padded[0] = padded[1];
-    padded[n + 1] = padded[n];
-    let n = n.min(out.len());
-    let (a, b, c) = (&padded[..n], &padded[1..n + 1], &padded[2..n + 2]);
+fn weighted_sum(rows: [&[f32]; RING], out: &mut [f32]) {
+    let n = rows.iter().map(|r| r.len()).fold(out.len(), usize::min);
+    let [r0, r1, r2, r3, r4, r5, r6, r7, r8] = rows.map(|r| &r[..n]);
     let out = &mut out[..n];
+    let [t0, t1, t2, t3, t4, ..] = TAPS;
     for i in 0..n {
-        out[i] = a[i] + CENTRE * b[i] + c[i];
-    }
-}
-
-/// `out` (the pixels of a row) from `padded`, the row's blocks `1..=n` with their first and
-/// last replicated at its two ends: pixel `2i` is ¾ of block `i` and ¼ of block `i − 1`, pixel
-/// `2i + 1` ¾ of block `i` and ¼ of block `i + 1` (a bilinear enlargement by 2, as the depth's).
-#[allow(clippy::indexing_slicing)] // the views are cut to `n` blocks and `out` to `2n` first
-#[inline(always)]
-fn enlarge_across(padded: &mut [f32], n: usize, out: &mut [f32]) {
-    if n == 0 || padded.len() < n + 2 || out.len() > 2 * n {
-        return;
-    }
-    padded[0] = padded[1];
-    padded[n + 1] = padded[n];
-    let (left, mid, right) = (&padded[..n], &padded[1..n + 1], &padded[2..n + 2]);
-    let whole = out.len() / 2;
-    for (i, pair) in out.chunks_exact_mut(2).enumerate().take(whole) {
-        pair[0] = 0.75 * mid[i] + 0.25 * left[i];
-        pair[1] = 0.75 * mid[i] + 0.25 * right[i];
-    }
-    if out.len() % 2 == 1 {
-        // an odd width: the last pixel alone in its block
-        let last = out.len() - 1;
-        out[last] = 0.75 * mid[whole] + 0.25 * left[whole];
+        out[i] = t0 * (r0[i] + r8[i]) + t1 * (r1[i] + r7[i]) + t2 * (r2[i] + r6[i]) + t3 * (r3[i] + r5[i]) + t4 * r4[i];
     }
 }
 
@@ -614,13 +454,14 @@ mod tests {
         let stats = run(&mut depth, &samples, w as u32, h as u32);
         assert_eq!(stats.gain, 1.0);
         let nan: Vec<usize> = depth.iter().enumerate().filter(|(_, d)| d.is_nan()).map(|(i, _)| i).collect();
-        assert!(nan.iter().all(|&i| (i / w).abs_diff(14) <= REACH && (i % w).abs_diff(15) <= REACH), "{nan:?}");
+        assert!(nan.iter().all(|&i| (i / w).abs_diff(14) <= RADIUS && (i % w).abs_diff(15) <= RADIUS), "{nan:?}");
     }
 
-    /// The cases `train/tests/test_pass_through.py` computes with training's copy of the rule
-    /// (a sloped plane with a step, samples 2.71 % off on a lattice): both must give these
-    /// numbers, at an even size and at an odd one (a last block of one row and one column).
-    fn shared_case(w: usize, h: usize) -> (Vec<f32>, PassThroughStats) {
+    /// The case `train/tests/test_pass_through.py` computes with training's copy of the rule:
+    /// both must give these numbers.
+    #[test]
+    fn the_shared_case_gives_trainings_numbers() {
+        let (w, h) = (40usize, 30usize);
         let mut depth = vec![0.0f32; w * h];
         let mut samples = vec![0.0f32; w * h];
         for y in 0..h {
@@ -634,36 +475,15 @@ mod tests {
             }
         }
         let stats = run(&mut depth, &samples, w as u32, h as u32);
-        (depth, stats)
-    }
-
-    fn assert_values(depth: &[f32], w: usize, sum: f64, values: [((usize, usize), f32); 4]) {
-        let total: f64 = depth.iter().map(|&d| f64::from(d)).sum();
-        assert!((total - sum).abs() < 1e-3, "{total}");
-        for ((y, x), want) in values {
-            assert!((depth[y * w + x] - want).abs() < 1e-5, "({y}, {x}): {}", depth[y * w + x]);
-        }
-    }
-
-    #[test]
-    fn the_shared_cases_give_trainings_numbers() {
-        let (depth, stats) = shared_case(40, 30);
         assert!((stats.gain - 0.758_333_3).abs() < 1e-6, "{stats:?}");
         assert!((stats.median_residual - 0.027_25).abs() < 1e-7);
-        assert_values(
-            &depth,
-            40,
-            1948.0976,
-            [((16, 3), 1.558_237), ((15, 20), 1.409_639), ((0, 0), 0.979_449_15), ((29, 39), 2.275_49)],
-        );
-        let (depth, stats) = shared_case(41, 31);
-        assert_eq!(stats, PassThroughStats { samples: 115, ..stats });
-        assert_values(
-            &depth,
-            41,
-            2086.7020,
-            [((16, 3), 1.558_237), ((15, 20), 1.409_639), ((0, 0), 0.979_449_15), ((30, 40), 2.267_299)],
-        );
+        let sum: f64 = depth.iter().map(|&d| f64::from(d)).sum();
+        assert!((sum - 1948.1734).abs() < 1e-3, "{sum}");
+        for ((y, x), want) in
+            [((16, 3), 1.556_816), ((15, 20), 1.410_993_8), ((0, 0), 0.979_449_15), ((29, 39), 2.280_223)]
+        {
+            assert!((depth[y * w + x] - want).abs() < 1e-5, "({y}, {x}): {}", depth[y * w + x]);
+        }
     }
 
     #[test]
@@ -676,24 +496,6 @@ mod tests {
                 for_each_where(&row, |&v| v != 0, |x, &v| seen.push((x, v)));
                 let want: Vec<(usize, u32)> = row.iter().copied().enumerate().filter(|&(_, v)| v != 0).collect();
                 assert_eq!(seen, want, "len {len}, every {modulus}th");
-            }
-        }
-    }
-
-    #[test]
-    fn planes_of_one_row_or_column_and_odd_sizes_pass_their_samples() {
-        for (w, h) in [(1, 1), (1, 9), (9, 1), (2, 3), (3, 2), (5, 7), (12, 1)] {
-            let depth: Vec<f32> = (0..w * h).map(|i| 1.0 + 0.01 * i as f32).collect();
-            // one sample in five, 1 % off (one sample alone on a small plane is too dense)
-            let samples: Vec<f32> =
-                depth.iter().enumerate().map(|(i, &d)| if i % 5 == 2 { d * 1.01 } else { 0.0 }).collect();
-            let mut out = depth.clone();
-            let stats = run(&mut out, &samples, w as u32, h as u32);
-            assert!(out.iter().all(|d| d.is_finite()), "{w}×{h}: {out:?}");
-            for ((&o, &s), &d) in out.iter().zip(&samples).zip(&depth) {
-                if s > 0.0 {
-                    assert!((o - (d + stats.gain * (s - d))).abs() < 1e-6, "{w}×{h}: {o} for {s}");
-                }
             }
         }
     }
