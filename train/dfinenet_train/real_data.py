@@ -115,8 +115,14 @@ def materialise(src: dict, mirror: Path, out_root: Path) -> Path:
     out = out_root / src["name"]
     if (out / "rgb.txt").exists():
         return out
-    out.mkdir(parents=True, exist_ok=True)
-    LAYOUTS[src.get("layout", "tum")](src, mirror, out)
+    # written beside and renamed when whole: a run stopped half way (a mirror missing for the
+    # ground truth, say) must not leave a folder that the next run takes as done
+    partial = out_root / (src["name"] + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    LAYOUTS[src.get("layout", "tum")](src, mirror, partial)
+    shutil.rmtree(out, ignore_errors=True)
+    partial.rename(out)
     return out
 
 
