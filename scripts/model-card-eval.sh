@@ -57,24 +57,29 @@ for name in $(python3 -c 'import json; print(" ".join(s["name"] for s in json.lo
 done
 score() { # sequence input frames name
   local name="$4_$2"
-  "$bin" run --input "$1" --out "$out/run_$name" --model "$model" --corrupt "$2" --seed 1 --frames "$3" --quiet >/dev/null
-  "$bin" eval --gt "$1" --pred "$out/run_$name" --baselines --frames "$3" --json "$out/eval_$name.json" >/dev/null
+  "$bin" run --input "$1" --out "$out/run_$name" --model "$model" --corrupt "$2" --seed 1 --frames "$3" --quiet >/dev/null &&
+    "$bin" eval --gt "$1" --pred "$out/run_$name" --baselines --frames "$3" --json "$out/eval_$name.json" >/dev/null ||
+    { echo "FAILED $name" >&2; return 1; }
   echo "scored $name" >&2
 }
 export -f score; export bin out model
-xargs -P 2 -L 1 bash -c 'score "$@"' _ <"$jobs"
+# A job that fails is named and the rest still run; the script then exits 1 after the summary,
+# which would otherwise just lack that job's rows.
+failed=0
+xargs -P 2 -L 1 bash -c 'score "$@"' _ <"$jobs" || failed=1
 
 # Pose over longer runs than the depth's (no baselines to compute, so cheap): paper-protocol
 # input, DFN_EVAL_POSE_FRAMES of each real validation sequence (default 300, 10 s at 30 Hz),
 # every simulated frame of the test split. Writes OUT_DIR/pose_<sequence>.json.
 pose_frames="${DFN_EVAL_POSE_FRAMES:-300}"
 pose() { # sequence frames name
-  "$bin" run --input "$1" --out "$out/pose_run_$3" --model "$model" --corrupt paper --seed 1 --frames "$2" --quiet >/dev/null
-  "$bin" eval --gt "$1" --pred "$out/pose_run_$3" --frames "$2" --json "$out/pose_$3.json" >/dev/null
+  "$bin" run --input "$1" --out "$out/pose_run_$3" --model "$model" --corrupt paper --seed 1 --frames "$2" --quiet >/dev/null &&
+    "$bin" eval --gt "$1" --pred "$out/pose_run_$3" --frames "$2" --json "$out/pose_$3.json" >/dev/null ||
+    { echo "FAILED pose $3" >&2; return 1; }
   echo "pose $3" >&2
 }
 export -f pose
-awk -v n="$pose_frames" -v m="$sim_frames" '$2 == "paper" { print $1, ($4 ~ /^real_/ ? n : m), $4 }' "$jobs" | xargs -r -P 2 -L 1 bash -c 'pose "$@"' _
+awk -v n="$pose_frames" -v m="$sim_frames" '$2 == "paper" { print $1, ($4 ~ /^real_/ ? n : m), $4 }' "$jobs" | xargs -r -P 2 -L 1 bash -c 'pose "$@"' _ || failed=1
 
 # One real frame: KITTI depth completion 2011_09_26 drive 0001 frame 5 (CC BY-NC-SA; read in
 # place from the shared data folder, never copied into the project), laid out as a one-frame
@@ -97,3 +102,7 @@ else
   echo "no KITTI frame at $kitti: skipped" >&2
 fi
 python3 scripts/model_card_table.py "$out" | tee "$out/summary.md"
+if [ "$failed" != 0 ]; then
+  echo "some jobs FAILED (above): summary.md lacks their rows" >&2
+  exit 1
+fi
