@@ -226,8 +226,8 @@ impl DirectAligner {
         let (w, h) = (second.width, second.height);
         let scratch = self.median_scratch.get_mut(..w * h).unwrap_or(&mut []);
         crate::preprocess::sparse_depth_to_input(&plane, w, h, 1.0, &mut second.depth);
-        median_rows(&second.depth, scratch, w, h);
-        median_columns(scratch, &mut second.depth, w, h);
+        let all_dense = median_rows(&second.depth, scratch, w, h);
+        median_columns(scratch, &mut second.depth, w, h, all_dense);
         let fw = first.width;
         for (y, (row, raw)) in first.depth.chunks_exact_mut(fw).zip(self.previous_depth.chunks_exact(fw)).enumerate() {
             let start = (y / 2).min(h.saturating_sub(1)) * w;
@@ -391,11 +391,16 @@ fn median_of_7_slices(taps: [&[f32]; MEDIAN_TAPS], dst: &mut [f32]) {
 
 /// `median_at` of every pixel along rows, `src` and `dst` `w`×`h`. A row whose pixels all
 /// have depth (the net's depth is dense, so nearly every row) takes its inner pixels from
-/// the sorting network in a loop that vectorises; the rest from the general rule.
-fn median_rows(src: &[f32], dst: &mut [f32], w: usize, h: usize) {
+/// the sorting network in a loop that vectorises; the rest from the general rule. Returns
+/// whether every pixel had depth: `dst` has depth exactly where `src` had (a median of valid
+/// values, or none), so that holds for it too and the column pass need not look again.
+fn median_rows(src: &[f32], dst: &mut [f32], w: usize, h: usize) -> bool {
     let r = DEPTH_MEDIAN_RADIUS;
+    let mut all_dense = src.len() >= w * h;
     for (y, (row, out)) in src.chunks_exact(w).zip(dst.chunks_exact_mut(w)).take(h).enumerate() {
-        let fast = w >= MEDIAN_TAPS && row.iter().all(|v| is_valid_metres(*v));
+        let dense = row.iter().all(|v| is_valid_metres(*v));
+        all_dense &= dense;
+        let fast = w >= MEDIAN_TAPS && dense;
         if fast {
             let inner = w - 2 * r;
             let taps = std::array::from_fn(|k| row.get(k..k + inner).unwrap_or(&[]));
@@ -407,17 +412,17 @@ fn median_rows(src: &[f32], dst: &mut [f32], w: usize, h: usize) {
             }
         }
     }
+    all_dense
 }
 
 /// `median_at` of every pixel along columns, as `median_rows`: an output row whose seven
 /// source rows all have depth comes from the sorting network, the loop running along the
-/// rows' pixels.
-fn median_columns(src: &[f32], dst: &mut [f32], w: usize, h: usize) {
+/// rows' pixels. `all_dense`: every pixel of `src` has depth (the row pass's answer; the
+/// net's depth is dense, so usually true and no row is looked at again).
+fn median_columns(src: &[f32], dst: &mut [f32], w: usize, h: usize, all_dense: bool) {
     let r = DEPTH_MEDIAN_RADIUS;
     let row = |y: usize| src.get(y * w..(y + 1) * w).unwrap_or(&[]);
     let dense = |y: usize| row(y).len() == w && row(y).iter().all(|v| is_valid_metres(*v));
-    // one look at the whole plane first: the net's depth is dense
-    let all_dense = src.len() >= w * h && src.iter().take(w * h).all(|v| is_valid_metres(*v));
     for (y, out) in dst.chunks_exact_mut(w).take(h).enumerate() {
         if y >= r && y + r < h && (all_dense || (y - r..=y + r).all(dense)) {
             median_of_7_slices(std::array::from_fn(|k| row(y + k - r)), out);
@@ -780,10 +785,16 @@ mod tests {
                 .collect()
         };
         let mut rows = vec![0.0; w * h];
-        median_rows(&depth, &mut rows, w, h);
+        assert!(!median_rows(&depth, &mut rows, w, h), "the holes are seen");
         assert_eq!(rows, general(&depth, true));
         let mut columns = vec![0.0; w * h];
-        median_columns(&rows, &mut columns, w, h);
+        median_columns(&rows, &mut columns, w, h, false);
+        assert_eq!(columns, general(&rows, false));
+        // without holes: every pass takes the network, and still equals the general rule
+        let dense: Vec<f32> = depth.iter().map(|&d| if is_valid_metres(d) { d } else { 1.0 }).collect();
+        assert!(median_rows(&dense, &mut rows, w, h));
+        assert_eq!(rows, general(&dense, true));
+        median_columns(&rows, &mut columns, w, h, true);
         assert_eq!(columns, general(&rows, false));
     }
 
