@@ -11,6 +11,9 @@
 #
 #   bash scripts/bench-report.sh [FRAMES [RUNS]]   (default 1000 measured frames, 5 runs per line)
 #
+# DFN_REPORT_NAME=NAME writes benches/report/NAME.{json,md} instead: the report of a second
+# kind of machine kept beside the reference one (docs/latency.md, "Machines").
+#
 # Criterion's per-stage benches are separate: cargo bench -p dfinenet-benches (they compile
 # the bench profile, a second release build of tract).
 set -euo pipefail
@@ -47,5 +50,5 @@ TRACT_CPU_ISA="$avx2_only" lat --api rust --pace flat --json "$run/latency_rust_
 "$bin/transport" --frames "$frames" --runs "$runs" --json "$run/transport.json" || verdict=1
 "$python" benches/ort/side_by_side.py --depth models/dfinenet-rt/depth.onnx --pose models/dfinenet-rt/pose.onnx \
   --frames-dir "$run/frames" --frames "$frames" --json "$run/ort.json"
-"$python" benches/ort/report.py "$run" benches/report
+"$python" benches/ort/report.py "$run" benches/report "${DFN_REPORT_NAME:-latest}"
 exit "$verdict"
