@@ -10,9 +10,12 @@
 //! relative residual goes from [`GATE_FULL`] to [`GATE_NONE`], so noisy input (the paper's
 //! σ = 0.5·D: a median near 0.33) keeps the net's answer; and from 1 to 0 as the samples'
 //! density goes from [`DENSE_FULL`] to [`DENSE_NONE`]: samples on most pixels (ToF, dense
-//! stereo) carry their sensor's noise everywhere, and the net, which sees their block means,
-//! is then the better estimate (a simulated training room, 8 frames of ToF: 57 mm RMSE
-//! without, 64 with). Training's evaluation applies the same rule
+//! stereo) carry their sensor's noise everywhere, so they are not written through (a
+//! simulated training room, 8 frames of ToF: 57 mm RMSE without, 64 with). Dense input gets
+//! the spread residual alone instead, everywhere: the local mean of many samples' residuals,
+//! whose noise averages out, as far as the stricter gate of [`AVERAGED_FULL`] …
+//! [`AVERAGED_NONE`] on the same median allows (ToF, about 1 % off, passes; noisier stereo
+//! fades out). Training's evaluation applies the same rule
 //! (`train/dfinenet_train/pass_through.py`).
 //!
 //! Memory: nine filtered rows of residuals and weights and a few row buffers, made once for
@@ -26,8 +29,18 @@ pub const GATE_FULL: f32 = 0.02;
 pub const GATE_NONE: f32 = 0.05;
 /// Sample density (share of pixels) up to which samples pass fully.
 pub const DENSE_FULL: f32 = 0.25;
-/// Sample density from which the net's depth is kept as it is.
+/// Sample density from which the samples are no longer written through.
 pub const DENSE_NONE: f32 = 0.5;
+/// Median relative residual at or below which dense input adds its averaged residual fully
+/// (the share of the correction that [`DENSE_FULL`] … [`DENSE_NONE`] takes from the samples
+/// written through). On the training sequences (4 simulated rooms and corridors of seeds
+/// 100–110 and 7-Scenes redkitchen's training frames, 8 frames each, `dfinenet run --corrupt`)
+/// ToF's RMSE fell 7–21 % and stereo's 0–9 % against keeping the net's depth; in a Python
+/// copy of the rule with training's own sensor models a gate of 0.8 … 1.6 % or 1.2 … 2.4 % did
+/// no better than this one.
+pub const AVERAGED_FULL: f32 = 0.01;
+/// Median relative residual from which dense input adds no averaged residual.
+pub const AVERAGED_NONE: f32 = 0.02;
 /// Added to the filtered sample weight before dividing: where samples are few (a few hundred
 /// points over the image), the spread residual fades instead of reaching far.
 pub const SPREAD_EPS: f32 = 0.02;
@@ -60,13 +73,17 @@ pub struct PassThroughStats {
     /// Median relative residual of the samples against the enlarged depth (upper bin edge;
     /// `f32::INFINITY` when at or above [`GATE_NONE`] or without samples).
     pub median_residual: f32,
-    /// 0 (net kept) … 1 (samples passed through): the product of the two gates.
+    /// 0 (net kept) … 1 (samples passed through): the product of the residual gate and the
+    /// sparseness gate.
     pub gain: f32,
+    /// 0 … 1: the weight of the spread residual added without writing the samples through,
+    /// the averaged gate times the density gate's complement (dense, accurate input).
+    pub averaged_gain: f32,
 }
 
 impl PassThroughStats {
     /// A frame with no usable sample (none valid, or a plane of another size): nothing done.
-    pub const NO_SAMPLES: Self = Self { samples: 0, median_residual: f32::INFINITY, gain: 0.0 };
+    pub const NO_SAMPLES: Self = Self { samples: 0, median_residual: f32::INFINITY, gain: 0.0, averaged_gain: 0.0 };
 }
 
 /// The pass-through's buffers (see the module's documentation).
@@ -135,13 +152,13 @@ impl SamplePassThrough {
     #[inline(always)]
     fn gate_and_spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize) -> PassThroughStats {
         let stats = self.gate(depth, sparse, w, h);
-        if stats.gain > 0.0 {
-            self.spread(depth, sparse, w, h, stats.gain);
+        if stats.gain > 0.0 || stats.averaged_gain > 0.0 {
+            self.spread(depth, sparse, w, h, stats.gain, stats.averaged_gain);
         }
         stats
     }
 
-    /// The median relative residual and the gain it gives.
+    /// The median relative residual and the gains it gives.
     #[inline(always)]
     fn gate(&mut self, depth: &[f32], sparse: &SparseDepth<'_>, w: usize, h: usize) -> PassThroughStats {
         let mut histogram = [0u32; BINS + 1];
@@ -175,22 +192,25 @@ impl SamplePassThrough {
         let agreement = ((GATE_NONE - median_residual) / (GATE_NONE - GATE_FULL)).clamp(0.0, 1.0);
         let density = total as f32 / (w * h) as f32;
         let sparseness = ((DENSE_NONE - density) / (DENSE_NONE - DENSE_FULL)).clamp(0.0, 1.0);
+        let averaged = ((AVERAGED_NONE - median_residual) / (AVERAGED_NONE - AVERAGED_FULL)).clamp(0.0, 1.0);
         let gain = agreement * sparseness;
-        PassThroughStats { samples: total, median_residual, gain }
+        let averaged_gain = averaged * (1.0 - sparseness);
+        PassThroughStats { samples: total, median_residual, gain, averaged_gain }
     }
 
-    /// Adds the spread residuals (× `gain`) and blends the samples in, row by row: a row is
-    /// written only after every filtered row it reads (`RADIUS` below it) was made from the
-    /// depth as enlarged.
+    /// Adds the spread residuals (× `gain + averaged`) and blends the samples in (× `gain`,
+    /// the spread residual × `averaged` beside), row by row: a row is written only after
+    /// every filtered row it reads (`RADIUS` below it) was made from the depth as enlarged.
     #[inline(always)]
-    fn spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize, gain: f32) {
+    #[allow(clippy::too_many_arguments)] // the two gains are the gate's answer, kept apart
+    fn spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize, gain: f32, averaged: f32) {
         let mut filtered = 0; // rows 0..filtered are in the ring
         for y in 0..h {
             while filtered < h && filtered <= y + RADIUS {
                 self.filter_row(depth, sparse, w, filtered);
                 filtered += 1;
             }
-            self.write_row(depth, w, h, y, gain);
+            self.write_row(depth, w, h, y, gain, averaged);
         }
     }
 
@@ -219,7 +239,8 @@ impl SamplePassThrough {
 
     /// Row `y` of the output: the vertical filter over the ring, then the correction.
     #[inline(always)]
-    fn write_row(&mut self, depth: &mut [f32], w: usize, h: usize, y: usize, gain: f32) {
+    #[allow(clippy::too_many_arguments)]
+    fn write_row(&mut self, depth: &mut [f32], w: usize, h: usize, y: usize, gain: f32, averaged: f32) {
         let slots: [usize; RING] = std::array::from_fn(|k| ((y + k).saturating_sub(RADIUS).min(h - 1) % RING) * w);
         fn rows(ring: &[f32], slots: [usize; RING], w: usize) -> [&[f32]; RING] {
             slots.map(|slot| ring.get(slot..slot + w).unwrap_or(&[]))
@@ -231,9 +252,21 @@ impl SamplePassThrough {
         let own = (y % RING) * w;
         let samples = self.samples.get(own..own + w).unwrap_or(&[]);
         let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
-        for (((d, &n), &m), &s) in row.iter_mut().zip(numerator.iter()).zip(denominator.iter()).zip(samples.iter()) {
-            let spread = *d + gain * n / (m + SPREAD_EPS);
-            *d = if s > 0.0 { *d + gain * (s - *d) } else { spread };
+        let both = gain + averaged;
+        if averaged > 0.0 {
+            for (((d, &n), &m), &s) in row.iter_mut().zip(numerator.iter()).zip(denominator.iter()).zip(samples.iter())
+            {
+                let spread = *d + both * n / (m + SPREAD_EPS);
+                *d = if s > 0.0 { *d + gain * (s - *d) + averaged * n / (m + SPREAD_EPS) } else { spread };
+            }
+        } else {
+            // sparse input: without the averaged term, so that a NaN among a sample's
+            // neighbours does not reach the sample itself
+            for (((d, &n), &m), &s) in row.iter_mut().zip(numerator.iter()).zip(denominator.iter()).zip(samples.iter())
+            {
+                let spread = *d + both * n / (m + SPREAD_EPS);
+                *d = if s > 0.0 { *d + gain * (s - *d) } else { spread };
+            }
         }
     }
 }
@@ -427,8 +460,41 @@ mod tests {
         // the same samples on every pixel: too dense, nothing passes
         let mut depth = vec![1.0f32; w * h];
         let stats = run(&mut depth, &vec![1.035f32; w * h], w as u32, h as u32);
-        assert_eq!(stats.gain, 0.0);
+        assert_eq!((stats.gain, stats.averaged_gain), (0.0, 0.0));
         assert!(depth.iter().all(|&d| d == 1.0));
+    }
+
+    #[test]
+    fn dense_accurate_samples_add_their_averaged_residual_without_being_written() {
+        let (w, h) = (40, 30);
+        // ToF-like: every pixel but every seventh has a sample, 0.5 % high
+        let samples: Vec<f32> = (0..w * h).map(|i| if i % 7 == 0 { 0.0 } else { 2.01 }).collect();
+        let mut depth = vec![2.0f32; w * h];
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert_eq!((stats.gain, stats.averaged_gain), (0.0, 1.0), "{stats:?}");
+        // every pixel moves towards the samples by their averaged residual (less the
+        // weight's epsilon), none takes a sample's own value
+        assert!(depth.iter().all(|&d| d > 2.009 && d < 2.01), "{depth:?}");
+        // noisier, 1.5 % high: half way through the averaged gate
+        let samples: Vec<f32> = samples.iter().map(|&s| if s > 0.0 { 2.03 } else { 0.0 }).collect();
+        let mut depth = vec![2.0f32; w * h];
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert!(stats.averaged_gain > 0.4 && stats.averaged_gain < 0.6, "{stats:?}");
+        let want = 2.0 + stats.averaged_gain * 0.03;
+        assert!(depth.iter().all(|&d| d < want && d > want - 0.002), "{depth:?}");
+        // between the density gates both terms act, and a sample's pixel gets both
+        let samples: Vec<f32> = (0..w * h).map(|i| if i % 8 < 3 { 2.01 } else { 0.0 }).collect();
+        let mut depth = vec![2.0f32; w * h];
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert!(
+            stats.gain > 0.4 && stats.gain < 0.6 && (stats.gain + stats.averaged_gain - 1.0).abs() < 1e-6,
+            "{stats:?}"
+        );
+        for (i, (&d, &s)) in depth.iter().zip(&samples).enumerate() {
+            // the last column is 5 pixels from the nearest sample, beyond the filter's reach
+            let reached = if i % w == w - 1 { d == 2.0 } else { d > 2.0 };
+            assert!(reached && d < 2.01 && (s == 0.0 || d > 2.0 + 0.01 * stats.gain), "pixel {i}: {d}");
+        }
     }
 
     #[test]

@@ -19,9 +19,9 @@ def _shared_case():
 
 def test_the_runtime_and_training_agree_on_the_shared_case():
     depth, samples = _shared_case()
-    out, gain = pass_through.apply(depth, samples)
-    assert gain == pytest.approx(0.7583333, abs=1e-6)
-    assert pass_through.gain(depth, samples)[1] == pytest.approx(0.02725, abs=1e-7)
+    out, gain, averaged = pass_through.apply(depth, samples)
+    assert gain == pytest.approx(0.7583333, abs=1e-6) and averaged == 0.0
+    assert pass_through.gains(depth, samples)[2] == pytest.approx(0.02725, abs=1e-7)
     assert float(out.astype(np.float64).sum()) == pytest.approx(1948.1734, abs=1e-3)
     for (yy, xx), want in (((16, 3), 1.556816), ((15, 20), 1.4109938), ((0, 0), 0.97944915), ((29, 39), 2.280223)):
         assert out[yy, xx] == pytest.approx(want, abs=1e-5)
@@ -31,18 +31,29 @@ def test_accurate_samples_pass_through_and_noisy_or_dense_ones_do_not():
     depth = np.full((30, 40), 2.0, np.float32)
     has = np.zeros_like(depth, bool)
     has[::2, ::3] = True
-    out, gain = pass_through.apply(depth, np.where(has, 2.02, 0).astype(np.float32))
+    out, gain, _ = pass_through.apply(depth, np.where(has, 2.02, 0).astype(np.float32))
     assert gain == 1.0 and np.all(out[has] == np.float32(2.02))
     assert np.all((out[~has] >= 2.0) & (out[~has] < 2.02))
     noisy = np.where(has, np.where(np.arange(40) % 2 == 0, 2.6, 1.4), 0).astype(np.float32)
-    out, gain = pass_through.apply(depth, noisy)
-    assert gain == 0.0 and np.array_equal(out, depth)
-    out, gain = pass_through.apply(depth, np.full_like(depth, 2.02))
-    assert gain == 0.0 and np.array_equal(out, depth)
+    out, gain, averaged = pass_through.apply(depth, noisy)
+    assert gain == averaged == 0.0 and np.array_equal(out, depth)
+    # dense and 2.5 % off: not written through, and past the averaged gate too
+    out, gain, averaged = pass_through.apply(depth, np.full_like(depth, 2.05))
+    assert gain == averaged == 0.0 and np.array_equal(out, depth)
+
+
+def test_dense_accurate_samples_add_their_averaged_residual_as_the_runtime_does():
+    """The first case of the runtime's `dense_accurate_samples_add_…` test."""
+    h, w = 30, 40
+    depth = np.full((h, w), 2.0, np.float32)
+    samples = np.where(np.arange(h * w).reshape(h, w) % 7 == 0, 0, 2.01).astype(np.float32)
+    out, gain, averaged = pass_through.apply(depth, samples)
+    assert (gain, averaged) == (0.0, 1.0)
+    assert np.all((out > 2.009) & (out < 2.01))
 
 
 def test_no_valid_sample_changes_nothing():
     depth = np.full((8, 16), 3.0, np.float32)
     bad = np.tile(np.array([np.nan, -1.0, np.inf, 0.0], np.float32), (8, 4))
-    out, gain = pass_through.apply(depth, bad)
-    assert gain == 0.0 and np.array_equal(out, depth)
+    out, gain, averaged = pass_through.apply(depth, bad)
+    assert gain == averaged == 0.0 and np.array_equal(out, depth)
