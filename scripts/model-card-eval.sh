@@ -7,7 +7,7 @@
 #   2. the same indoor sequences with every other sensor model (lidar16/32/64, stereo, tof,
 #      vio: a few hundred textured points);
 #   3. the real validation sequences of train/real_data_sources.json (never trained on),
-#      paper protocol, clean, 32-beam LiDAR and VIO points, when they have been extracted
+#      paper protocol, clean, 32-beam LiDAR, VIO points, ToF and stereo, when they have been extracted
 #      (python -m dfinenet_train.real_data);
 #   4. one real KITTI frame with its own LiDAR scan;
 #   5. the pose, paper protocol, over longer runs (no baselines): 300 frames of each real
@@ -50,7 +50,7 @@ for spec in "${split[@]}"; do
 done
 for name in $(python3 -c 'import json; print(" ".join(s["name"] for s in json.load(open("train/real_data_sources.json")) if s["split"] == "validation"))'); do
   if [ -f "$real/$name/rgb.txt" ]; then
-    for input in paper clean lidar32 vio; do echo "$real/$name $input $real_frames real_$name" >>"$jobs"; done
+    for input in paper clean lidar32 vio tof stereo; do echo "$real/$name $input $real_frames real_$name" >>"$jobs"; done
   else
     echo "no $real/$name (python -m dfinenet_train.real_data $name): skipped" >&2
   fi
