@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from onnx_flops import cpu_peak_gflops, graph_flops  # noqa: E402
 
 run_dir, out_dir = Path(sys.argv[1]), Path(sys.argv[2])
-name = sys.argv[3] if len(sys.argv) > 3 else "latest"
+report_name = sys.argv[3] if len(sys.argv) > 3 else "latest"
 ours = {k: json.loads((run_dir / f"latency_{k}.json").read_text()) for k in ("rust_flat", "rust_camera", "c_flat", "rust_flat_system", "rust_flat_avx2")}
 op_profile = json.loads((run_dir / "op_profile.json").read_text())
 ort_op_profile = json.loads((run_dir / "ort_op_profile.json").read_text())
@@ -54,7 +54,7 @@ report = {
     },
 }
 out_dir.mkdir(parents=True, exist_ok=True)
-(out_dir / f"{name}.json").write_text(json.dumps(report, indent=2) + "\n")
+(out_dir / f"{report_name}.json").write_text(json.dumps(report, indent=2) + "\n")
 
 m = rf["machine"]
 lines = [
@@ -182,5 +182,5 @@ lines += [
     f"| ORT concurrent | {g['ort_concurrent_p50']:.1f} | {100 * g['ort_concurrent_p50'] / peak['peak_gflops']:.0f} % |",
     "",
 ]
-(out_dir / f"{name}.md").write_text("\n".join(lines))
+(out_dir / f"{report_name}.md").write_text("\n".join(lines))
 print("\n".join(lines))
