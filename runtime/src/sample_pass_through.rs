@@ -202,7 +202,6 @@ impl SamplePassThrough {
     /// the spread residual × `averaged` beside), row by row: a row is written only after
     /// every filtered row it reads (`RADIUS` below it) was made from the depth as enlarged.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)] // the two gains are the gate's answer, kept apart
     fn spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize, gain: f32, averaged: f32) {
         let mut filtered = 0; // rows 0..filtered are in the ring
         for y in 0..h {
@@ -239,7 +238,6 @@ impl SamplePassThrough {
 
     /// Row `y` of the output: the vertical filter over the ring, then the correction.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn write_row(&mut self, depth: &mut [f32], w: usize, h: usize, y: usize, gain: f32, averaged: f32) {
         let slots: [usize; RING] = std::array::from_fn(|k| ((y + k).saturating_sub(RADIUS).min(h - 1) % RING) * w);
         fn rows(ring: &[f32], slots: [usize; RING], w: usize) -> [&[f32]; RING] {
