@@ -251,20 +251,14 @@ impl SamplePassThrough {
         let samples = self.samples.get(own..own + w).unwrap_or(&[]);
         let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
         let both = gain + averaged;
-        if averaged > 0.0 {
-            for (((d, &n), &m), &s) in row.iter_mut().zip(numerator.iter()).zip(denominator.iter()).zip(samples.iter())
-            {
-                let spread = *d + both * n / (m + SPREAD_EPS);
-                *d = if s > 0.0 { *d + gain * (s - *d) + averaged * n / (m + SPREAD_EPS) } else { spread };
-            }
-        } else {
-            // sparse input: without the averaged term, so that a NaN among a sample's
-            // neighbours does not reach the sample itself
-            for (((d, &n), &m), &s) in row.iter_mut().zip(numerator.iter()).zip(denominator.iter()).zip(samples.iter())
-            {
-                let spread = *d + both * n / (m + SPREAD_EPS);
-                *d = if s > 0.0 { *d + gain * (s - *d) } else { spread };
-            }
+        // sparse input (`averaged` 0) adds no averaged term at a sample, not even 0 × it: a
+        // NaN among a sample's neighbours must not reach the sample itself
+        let with_averaged = averaged > 0.0;
+        for (((d, &n), &m), &s) in row.iter_mut().zip(numerator.iter()).zip(denominator.iter()).zip(samples.iter()) {
+            let spread = *d + both * n / (m + SPREAD_EPS);
+            let sampled = *d + gain * (s - *d);
+            let sampled = if with_averaged { sampled + averaged * n / (m + SPREAD_EPS) } else { sampled };
+            *d = if s > 0.0 { sampled } else { spread };
         }
     }
 }
