@@ -70,6 +70,15 @@ fn preprocessing(c: &mut Criterion) {
     c.bench_function("postprocess/sample pass-through 640x480 (7 % accurate samples)", |b| {
         b.iter(|| pass.apply(black_box(&mut plane), &accurate))
     });
+    // Dense input with holes (stereo-like): the averaged residual and the hole fill's
+    // nearest-sample map instead of the samples written through.
+    let (mut dense_plane, dense) = holed_samples(640, 480);
+    let holed = SparseDepth::packed_f32(&dense, 640, 480);
+    let stats = pass.apply(&mut dense_plane, &holed);
+    assert!(stats.gain == 0.0 && stats.hole_gain == 1.0, "the bench must take the hole path: {stats:?}");
+    c.bench_function("postprocess/sample pass-through 640x480 (70 % accurate samples, 16x16 holes)", |b| {
+        b.iter(|| pass.apply(black_box(&mut dense_plane), &holed))
+    });
     // What one 640×480 frame costs in our own code, outside the graphs (target: ≤ 1 ms).
     c.bench_function(
         "our stages/one 640x480 frame: depth + pose inputs, sparse reduction, sensor-res output and pass-through",
@@ -92,6 +101,27 @@ fn accurate_samples(w: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
         .iter()
         .enumerate()
         .map(|(i, &d)| if (i as u64).wrapping_mul(2_654_435_761) % 100 < 7 { d * 1.01 } else { 0.0 })
+        .collect();
+    (plane, samples)
+}
+
+/// The plane of [`accurate_samples`] and samples 0.5 % off it on about 70 % of its pixels, none
+/// in a 16×16 block of every 48×48 (a stereo matcher's holes at low texture).
+fn holed_samples(w: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
+    let (plane, _) = accurate_samples(w, h);
+    let samples = plane
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| {
+            let (x, y) = (i % w, i / w);
+            let hole = x % 48 < 16 && y % 48 < 16;
+            let kept = (i as u64).wrapping_mul(2_654_435_761) % 100 < 78;
+            if kept && !hole {
+                d * 1.005
+            } else {
+                0.0
+            }
+        })
         .collect();
     (plane, samples)
 }

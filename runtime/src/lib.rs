@@ -42,6 +42,7 @@ mod error;
 mod frame;
 pub mod memory;
 mod model;
+mod nearest_sample;
 pub mod pose;
 pub mod preprocess;
 pub mod profile;

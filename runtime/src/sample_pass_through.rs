@@ -15,13 +15,19 @@
 //! the spread residual alone instead, everywhere: the local mean of many samples' residuals,
 //! whose noise averages out, as far as the stricter gate of [`AVERAGED_FULL`] …
 //! [`AVERAGED_NONE`] on the same median allows (ToF, about 1 % off, passes; noisier stereo
-//! fades out). Training's evaluation applies the same rule
-//! (`train/dfinenet_train/pass_through.py`).
+//! fades out). Input of more than [`HOLE_DENSE_NONE`] density (stereo, ToF) has holes, at
+//! depth edges and low texture, that the net fills less well than the nearest sample does: a
+//! pixel [`HOLE_START`] … [`HOLE_FULL`] pixels from any sample is blended towards its nearest
+//! sample's value, and back towards the net from [`HOLE_FADE`] to
+//! [`nearest_sample::REACH`] pixels, where the net extrapolates better (ToF's out-of-range
+//! holes). Training's evaluation applies the same rule (`train/dfinenet_train/pass_through.py`).
 //!
-//! Memory: nine filtered rows of residuals and weights and a few row buffers, made once for
-//! the widest sensor a frame may have; a frame allocates nothing.
+//! Memory: nine filtered rows of residuals and weights, the nearest-sample map's rows and a
+//! few row buffers, made once for the widest sensor a frame may have; a frame allocates
+//! nothing.
 
 use crate::frame::{is_valid_metres, DepthPixels, SparseDepth, MAX_SENSOR_SIDE_PX};
+use crate::nearest_sample::{self, NearestSample};
 
 /// Median relative residual |sample / depth − 1| at or below which samples pass fully.
 pub const GATE_FULL: f32 = 0.02;
@@ -41,6 +47,24 @@ pub const DENSE_NONE: f32 = 0.5;
 pub const AVERAGED_FULL: f32 = 0.01;
 /// Median relative residual from which dense input adds no averaged residual.
 pub const AVERAGED_NONE: f32 = 0.02;
+/// Sample density from which the hole fill starts (clean 7 % input, LiDAR and VIO points
+/// stay below: between their samples the net does better than the nearest sample).
+pub const HOLE_DENSE_NONE: f32 = 0.08;
+/// Sample density from which the hole fill acts fully, as far as the residual gate
+/// ([`GATE_FULL`] … [`GATE_NONE`]) allows. On the training sequences (`dfinenet run --corrupt
+/// stereo|tof`, 4 simulated rooms and corridors and 7-Scenes redkitchen's training frames, 8
+/// frames each) stereo's RMSE fell 2–41 % and ToF's rose by at most 0.07 %; in a Python copy of
+/// the rule a ramp of 10 … 25 % did as well but on one sequence (corridor 106's simulated
+/// stereo at 19–24 % density: 41 mm against 38).
+pub const HOLE_DENSE_FULL: f32 = 0.16;
+/// Distance to the nearest sample (pixels) from which a pixel starts taking its value.
+pub const HOLE_START: f32 = 2.0;
+/// Distance from which it takes the nearest sample's value fully.
+pub const HOLE_FULL: f32 = 6.0;
+/// Distance from which it goes back towards the net's depth, which it keeps from
+/// [`nearest_sample::REACH`] on (in the Python copy a fade to 12 pixels did 7–22 % worse on the
+/// simulator's stereo).
+pub const HOLE_FADE: f32 = 8.0;
 /// Added to the filtered sample weight before dividing: where samples are few (a few hundred
 /// points over the image), the spread residual fades instead of reaching far.
 pub const SPREAD_EPS: f32 = 0.02;
@@ -79,11 +103,15 @@ pub struct PassThroughStats {
     /// 0 … 1: the weight of the spread residual added without writing the samples through,
     /// the averaged gate times the density gate's complement (dense, accurate input).
     pub averaged_gain: f32,
+    /// 0 … 1: the weight of the nearest sample in the holes of dense input, the residual gate
+    /// times the hole density gate ([`HOLE_DENSE_NONE`] … [`HOLE_DENSE_FULL`]).
+    pub hole_gain: f32,
 }
 
 impl PassThroughStats {
     /// A frame with no usable sample (none valid, or a plane of another size): nothing done.
-    pub const NO_SAMPLES: Self = Self { samples: 0, median_residual: f32::INFINITY, gain: 0.0, averaged_gain: 0.0 };
+    pub const NO_SAMPLES: Self =
+        Self { samples: 0, median_residual: f32::INFINITY, gain: 0.0, averaged_gain: 0.0, hole_gain: 0.0 };
 }
 
 /// The pass-through's buffers (see the module's documentation).
@@ -98,6 +126,10 @@ pub struct SamplePassThrough {
     padded_weight: Vec<f32>,
     /// `RING` rows of samples in metres (0 = none), row `y` in slot `y % RING`.
     samples: Vec<f32>,
+    /// Each pixel's nearest sample, for the hole fill, and the row of samples it is pushed
+    /// (`REACH` rows ahead of the row written).
+    nearest: NearestSample,
+    ahead: Vec<f32>,
     /// Whether this CPU runs the AVX2 build of the filtering (the same arithmetic, 8 lanes).
     avx2: bool,
 }
@@ -116,6 +148,8 @@ impl SamplePassThrough {
             padded_residual: vec![0.0; max_width + 2 * RADIUS],
             padded_weight: vec![0.0; max_width + 2 * RADIUS],
             samples: vec![0.0; RING * max_width],
+            nearest: NearestSample::with_max_width(max_width),
+            ahead: vec![0.0; max_width],
             avx2: avx2_available(),
         }
     }
@@ -152,8 +186,8 @@ impl SamplePassThrough {
     #[inline(always)]
     fn gate_and_spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize) -> PassThroughStats {
         let stats = self.gate(depth, sparse, w, h);
-        if stats.gain > 0.0 || stats.averaged_gain > 0.0 {
-            self.spread(depth, sparse, w, h, stats.gain, stats.averaged_gain);
+        if stats.gain > 0.0 || stats.averaged_gain > 0.0 || stats.hole_gain > 0.0 {
+            self.spread(depth, sparse, w, h, &stats);
         }
         stats
     }
@@ -195,21 +229,55 @@ impl SamplePassThrough {
         let averaged = ((AVERAGED_NONE - median_residual) / (AVERAGED_NONE - AVERAGED_FULL)).clamp(0.0, 1.0);
         let gain = agreement * sparseness;
         let averaged_gain = averaged * (1.0 - sparseness);
-        PassThroughStats { samples: total, median_residual, gain, averaged_gain }
+        let holes = ((density - HOLE_DENSE_NONE) / (HOLE_DENSE_FULL - HOLE_DENSE_NONE)).clamp(0.0, 1.0);
+        let hole_gain = agreement * holes;
+        PassThroughStats { samples: total, median_residual, gain, averaged_gain, hole_gain }
     }
 
     /// Adds the spread residuals (× `gain + averaged`) and blends the samples in (× `gain`,
-    /// the spread residual × `averaged` beside), row by row: a row is written only after
-    /// every filtered row it reads (`RADIUS` below it) was made from the depth as enlarged.
+    /// the spread residual × `averaged` beside), then the holes' nearest samples
+    /// (× `hole_gain`), row by row: a row is written only after every filtered row it reads
+    /// (`RADIUS` below it) was made from the depth as enlarged, and after the samples of the
+    /// rows `REACH` below it are in the nearest-sample map.
     #[inline(always)]
-    fn spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize, gain: f32, averaged: f32) {
+    fn spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize, stats: &PassThroughStats) {
+        let holes = stats.hole_gain > 0.0;
+        if holes {
+            self.nearest.start(w);
+        }
         let mut filtered = 0; // rows 0..filtered are in the ring
         for y in 0..h {
             while filtered < h && filtered <= y + RADIUS {
                 self.filter_row(depth, sparse, w, filtered);
                 filtered += 1;
             }
-            self.write_row(depth, w, h, y, gain, averaged);
+            if stats.gain > 0.0 || stats.averaged_gain > 0.0 {
+                self.write_row(depth, w, h, y, stats.gain, stats.averaged_gain);
+            }
+            if holes {
+                while self.nearest.pushed() < h && self.nearest.pushed() <= y + nearest_sample::REACH {
+                    let ahead = self.ahead.get_mut(..w).unwrap_or(&mut []);
+                    sample_row(sparse, self.nearest.pushed(), ahead);
+                    self.nearest.push_row(ahead);
+                }
+                self.fill_holes_row(depth, w, y, stats.hole_gain);
+            }
+        }
+    }
+
+    /// Row `y` of the output blended towards each pixel's nearest sample, as far as its
+    /// distance's weight (`HOLE_START` … `HOLE_FULL`, `HOLE_FADE` … `REACH`) × `hole_gain`.
+    #[inline(always)]
+    fn fill_holes_row(&mut self, depth: &mut [f32], w: usize, y: usize, hole_gain: f32) {
+        let (d2, nearest) = self.nearest.row(y);
+        let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
+        let reach = nearest_sample::REACH as f32;
+        for ((d, &d2), &near) in row.iter_mut().zip(d2).zip(nearest) {
+            let distance = d2.sqrt();
+            let weight = ((distance - HOLE_START) / (HOLE_FULL - HOLE_START)).clamp(0.0, 1.0)
+                * ((reach - distance) / (reach - HOLE_FADE)).clamp(0.0, 1.0);
+            // no sample within reach: weight 0, the depth (even a NaN one) as it was
+            *d = if weight > 0.0 { *d + (hole_gain * weight) * (near - *d) } else { *d };
         }
     }
 
@@ -483,10 +551,86 @@ mod tests {
             "{stats:?}"
         );
         for (i, (&d, &s)) in depth.iter().zip(&samples).enumerate() {
-            // the last column is 5 pixels from the nearest sample, beyond the filter's reach
-            let reached = if i % w == w - 1 { d == 2.0 } else { d > 2.0 };
+            // the last column is 5 pixels from the nearest sample, beyond the filter's reach,
+            // and gets the hole fill's 3/4 of the nearest sample's value
+            let reached = if i % w == w - 1 { (d - (2.0 + 0.75 * 0.01)).abs() < 1e-6 } else { d > 2.0 };
             assert!(reached && d < 2.01 && (s == 0.0 || d > 2.0 + 0.01 * stats.gain), "pixel {i}: {d}");
         }
+    }
+
+    /// A dense `w × h` plane of samples with no sample on rows `hole`: 2 m above the band,
+    /// 3 m below, and a net that agrees with them but says 5 m inside the band.
+    fn banded(w: usize, h: usize, hole: std::ops::Range<usize>) -> (Vec<f32>, Vec<f32>) {
+        let samples: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let y = i / w;
+                if hole.contains(&y) {
+                    0.0
+                } else if y < hole.start {
+                    2.0
+                } else {
+                    3.0
+                }
+            })
+            .collect();
+        let depth = samples.iter().map(|&s| if s > 0.0 { s } else { 5.0 }).collect();
+        (depth, samples)
+    }
+
+    /// The hole fill's weight at `distance` pixels from the nearest sample.
+    fn hole_weight(distance: f32) -> f32 {
+        let reach = nearest_sample::REACH as f32;
+        ((distance - HOLE_START) / (HOLE_FULL - HOLE_START)).clamp(0.0, 1.0)
+            * ((reach - distance) / (reach - HOLE_FADE)).clamp(0.0, 1.0)
+    }
+
+    #[test]
+    fn holes_in_dense_input_take_their_nearest_samples_value_by_distance() {
+        let (w, h) = (24, 80);
+        let hole = 10..44; // 34 rows: the middle ones are beyond the map's reach
+        let (mut depth, samples) = banded(w, h, hole.clone());
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert_eq!((stats.gain, stats.averaged_gain, stats.hole_gain), (0.0, 1.0, 1.0), "{stats:?}");
+        for y in hole.clone() {
+            // the nearest sample is straight above or below (above on a tie)
+            let (up, down) = (y + 1 - hole.start, hole.end - y);
+            let (distance, near) = if up <= down { (up, 2.0) } else { (down, 3.0) };
+            let want = 5.0 + hole_weight(distance as f32) * (near - 5.0);
+            for x in 0..w {
+                let got = depth[y * w + x];
+                assert!((got - want).abs() < 1e-6, "({y}, {x}) at {distance} px: {got}, want {want}");
+            }
+        }
+        assert_eq!(depth[26 * w], 5.0, "17 pixels from the nearest sample: the net's");
+        assert_eq!(depth[16 * w], 2.0, "7 pixels: the nearest sample's");
+        // the samples and the rows outside the band keep their values
+        assert!(depth.iter().zip(&samples).all(|(&d, &s)| s == 0.0 || d == s));
+    }
+
+    #[test]
+    fn the_hole_fill_rises_with_density_and_stays_off_for_sparse_or_noisy_input() {
+        let (w, h) = (24, 80);
+        // a sample on every second pixel of every second row: 14 % of the pixels
+        let thin = |samples: &[f32]| -> Vec<f32> {
+            samples.iter().enumerate().map(|(i, &s)| if (i / w) % 2 == 0 && i % 2 == 0 { s } else { 0.0 }).collect()
+        };
+        let (depth, samples) = banded(w, h, 10..44);
+        let sparse = thin(&samples);
+        let mut out = depth.clone();
+        let stats = run(&mut out, &sparse, w as u32, h as u32);
+        let density = stats.samples as f32 / (w * h) as f32;
+        let want = (density - HOLE_DENSE_NONE) / (HOLE_DENSE_FULL - HOLE_DENSE_NONE);
+        assert!(want > 0.0 && (stats.hole_gain - want).abs() < 1e-6, "{stats:?}");
+        // half of those, below the density gate: no hole fill
+        let fewer: Vec<f32> = sparse.iter().enumerate().map(|(i, &s)| if i % 4 == 0 { s } else { 0.0 }).collect();
+        let stats = run(&mut depth.clone(), &fewer, w as u32, h as u32);
+        assert!(stats.samples as f32 / ((w * h) as f32) < HOLE_DENSE_NONE && stats.hole_gain == 0.0, "{stats:?}");
+        // noisy dense input (the samples 10 % off the net): no hole fill either, nothing changes
+        let mut out = depth.iter().map(|&d| d * 1.1).collect::<Vec<f32>>();
+        let before = out.clone();
+        let stats = run(&mut out, &samples, w as u32, h as u32);
+        assert_eq!(stats.hole_gain, 0.0, "{stats:?}");
+        assert_eq!(out, before);
     }
 
     #[test]
@@ -534,11 +678,13 @@ mod tests {
         }
         let stats = run(&mut depth, &samples, w as u32, h as u32);
         assert!((stats.gain - 0.758_333_3).abs() < 1e-6, "{stats:?}");
+        // one sample in 11: just past the hole fill's density gate
+        assert!((stats.hole_gain - 0.094_791_66).abs() < 1e-6, "{stats:?}");
         assert!((stats.median_residual - 0.027_25).abs() < 1e-7);
         let sum: f64 = depth.iter().map(|&d| f64::from(d)).sum();
-        assert!((sum - 1948.1734).abs() < 1e-3, "{sum}");
+        assert!((sum - 1948.1657).abs() < 1e-3, "{sum}");
         for ((y, x), want) in
-            [((16, 3), 1.556_816), ((15, 20), 1.410_993_8), ((0, 0), 0.979_449_15), ((29, 39), 2.280_223)]
+            [((16, 3), 1.556_816), ((15, 20), 1.414_132_5), ((0, 0), 0.979_449_15), ((29, 39), 2.276_124)]
         {
             assert!((depth[y * w + x] - want).abs() < 1e-5, "({y}, {x}): {}", depth[y * w + x]);
         }
@@ -562,16 +708,19 @@ mod tests {
     fn the_avx2_build_gives_the_same_values() {
         let (w, h) = (40, 30);
         let (depth, samples) = accurate(w, h);
-        let depth: Vec<f32> = depth.iter().enumerate().map(|(i, &d)| d + (i % 13) as f32 * 0.003).collect();
-        let sparse = SparseDepth::packed_f32(&samples, w as u32, h as u32);
-        let mut portable = SamplePassThrough::with_max_width(64);
-        portable.avx2 = false;
-        let mut a = depth.clone();
-        let stats_a = portable.apply(&mut a, &sparse);
-        let mut native = SamplePassThrough::with_max_width(64);
-        let mut b = depth.clone();
-        let stats_b = native.apply(&mut b, &sparse);
-        assert_eq!((stats_a, a), (stats_b, b), "avx2 here: {}", native.avx2);
+        let (banded_depth, banded_samples) = banded(w, h, 5..25);
+        for (depth, samples) in [(depth, samples), (banded_depth, banded_samples)] {
+            let depth: Vec<f32> = depth.iter().enumerate().map(|(i, &d)| d + (i % 13) as f32 * 0.003).collect();
+            let sparse = SparseDepth::packed_f32(&samples, w as u32, h as u32);
+            let mut portable = SamplePassThrough::with_max_width(64);
+            portable.avx2 = false;
+            let mut a = depth.clone();
+            let stats_a = portable.apply(&mut a, &sparse);
+            let mut native = SamplePassThrough::with_max_width(64);
+            let mut b = depth.clone();
+            let stats_b = native.apply(&mut b, &sparse);
+            assert_eq!((stats_a, a), (stats_b, b), "avx2 here: {}", native.avx2);
+        }
     }
 
     #[test]

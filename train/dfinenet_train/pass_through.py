@@ -8,8 +8,13 @@ written through, scaled by a gain: 1 when the median relative residual |sample /
 is at most GATE_FULL and the samples cover at most DENSE_FULL of the pixels, falling to 0 at
 GATE_NONE or DENSE_NONE. Dense input, whose samples are not written through, gets the spread
 residual alone, by the averaged gain: AVERAGED_FULL … AVERAGED_NONE on the same median, times
-the density gate's complement. The median is read off the same histogram as the runtime's
-(200 bins below GATE_NONE, the upper edge of the median's bin), so both give the same gains.
+the density gate's complement. Input denser than HOLE_DENSE_NONE (stereo, ToF) then has each
+pixel HOLE_START … HOLE_FULL pixels from any sample blended towards its nearest sample's value,
+back towards the net from HOLE_FADE to REACH pixels, by the residual gate times the hole
+density gate (HOLE_DENSE_NONE … HOLE_DENSE_FULL). The median is read off the same histogram as
+the runtime's (200 bins below GATE_NONE, the upper edge of the median's bin), and the nearest
+sample breaks ties as the runtime's map does (`runtime/src/nearest_sample.rs`: the sample above,
+then the smaller |dx|, then the left), so both give the same answer.
 """
 
 from __future__ import annotations
@@ -20,19 +25,21 @@ from scipy import ndimage
 GATE_FULL, GATE_NONE = 0.02, 0.05
 DENSE_FULL, DENSE_NONE = 0.25, 0.5
 AVERAGED_FULL, AVERAGED_NONE = 0.01, 0.02
+HOLE_DENSE_NONE, HOLE_DENSE_FULL = 0.08, 0.16
+HOLE_START, HOLE_FULL, HOLE_FADE, REACH = 2.0, 6.0, 8.0, 16
 SPREAD_EPS = 0.02
 BINS = 200
 MIN_DEPTH_M = 0.05
 TAPS = np.array([1, 8, 28, 56, 70, 56, 28, 8, 1], np.float32) / 256
 
 
-def gains(depth: np.ndarray, sparse: np.ndarray) -> tuple[float, float, float]:
-    """(gain, averaged gain, median relative residual) for `depth` and the sensor-resolution
-    `sparse` (metres, 0 / NaN / negative = no sample)."""
+def gains(depth: np.ndarray, sparse: np.ndarray) -> tuple[float, float, float, float]:
+    """(gain, averaged gain, hole gain, median relative residual) for `depth` and the
+    sensor-resolution `sparse` (metres, 0 / NaN / negative = no sample)."""
     valid = np.isfinite(sparse) & (sparse > 0)
     n = int(valid.sum())
     if n == 0:
-        return 0.0, 0.0, float("inf")
+        return 0.0, 0.0, 0.0, float("inf")
     rel = np.abs(sparse[valid] / np.fmax(depth[valid], MIN_DEPTH_M) - 1.0)  # fmax: NaN depth → the floor, as the runtime's max
     width = np.float32(GATE_NONE / BINS)
     bins = np.where(rel < GATE_NONE, np.minimum((rel / width).astype(np.int64), BINS - 1), BINS)
@@ -43,15 +50,49 @@ def gains(depth: np.ndarray, sparse: np.ndarray) -> tuple[float, float, float]:
     density = n / sparse.size
     sparseness = min(1.0, max(0.0, (DENSE_NONE - density) / (DENSE_NONE - DENSE_FULL)))
     averaged = min(1.0, max(0.0, (AVERAGED_NONE - median) / (AVERAGED_NONE - AVERAGED_FULL)))
-    return agreement * sparseness, averaged * (1.0 - sparseness), median
+    holes = min(1.0, max(0.0, (density - HOLE_DENSE_NONE) / (HOLE_DENSE_FULL - HOLE_DENSE_NONE)))
+    return agreement * sparseness, averaged * (1.0 - sparseness), agreement * holes, median
 
 
-def apply(depth: np.ndarray, sparse: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """The corrected depth (float32, `depth`'s shape), the gain and the averaged gain used."""
+def _shifted(a: np.ndarray, fill, dy: int = 0, dx: int = 0) -> np.ndarray:
+    """`out[y, x] = a[y + dy, x + dx]`, `fill` outside the image."""
+    h, w = a.shape
+    out = np.full_like(a, fill)
+    out[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)] = a[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
+    return out
+
+
+def nearest_sample(sparse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each pixel's squared distance (float32, inf where none lies within REACH pixels in
+    either direction) to its nearest valid sample of `sparse`, and that sample's value: per
+    column the nearest sample at most REACH rows away (the one above on a tie), then per row the
+    least dx² + dy² at most REACH columns away (dx tried as 0, −1, +1, −2, … the first least
+    wins), as the runtime's map."""
+    valid = np.isfinite(sparse) & (sparse > 0)
+    values = np.where(valid, sparse, 0).astype(np.float32)
+    order = [0] + [d for k in range(1, REACH + 1) for d in (-k, k)]
+    column_d2 = np.full(sparse.shape, np.inf, np.float32)
+    column_values = np.zeros(sparse.shape, np.float32)
+    for dy in order:
+        take = _shifted(valid, False, dy=dy) & np.isinf(column_d2)
+        column_d2[take] = dy * dy
+        column_values[take] = _shifted(values, 0, dy=dy)[take]
+    d2, nearest = column_d2.copy(), column_values.copy()
+    for dx in order[1:]:
+        candidate = _shifted(column_d2, np.inf, dx=dx) + np.float32(dx * dx)
+        take = candidate < d2
+        d2[take] = candidate[take]
+        nearest[take] = _shifted(column_values, 0, dx=dx)[take]
+    return d2, nearest
+
+
+def apply(depth: np.ndarray, sparse: np.ndarray) -> tuple[np.ndarray, float, float, float]:
+    """The corrected depth (float32, `depth`'s shape) and the gain, averaged gain and hole
+    gain used."""
     depth = depth.astype(np.float32)
-    g, a, _ = gains(depth, sparse)
-    if g == 0.0 and a == 0.0:
-        return depth, 0.0, 0.0
+    g, a, holes, _ = gains(depth, sparse)
+    if g == 0.0 and a == 0.0 and holes == 0.0:
+        return depth, 0.0, 0.0, 0.0
     valid = np.isfinite(sparse) & (sparse > 0)
     s = np.where(valid, sparse, 0).astype(np.float32)
     residual = np.where(valid, s - depth, 0).astype(np.float32)
@@ -61,7 +102,17 @@ def apply(depth: np.ndarray, sparse: np.ndarray) -> tuple[np.ndarray, float, flo
         x = ndimage.convolve1d(x, TAPS, axis=1, mode="nearest")
         return ndimage.convolve1d(x, TAPS, axis=0, mode="nearest")
 
-    numerator, denominator = blur(residual), blur(weight) + SPREAD_EPS
-    spread = depth + (g + a) * numerator / denominator
-    at_samples = depth + g * (s - depth) + a * numerator / denominator if a > 0.0 else depth + g * (s - depth)
-    return np.where(valid, at_samples, spread).astype(np.float32), g, a
+    out = depth
+    if g > 0.0 or a > 0.0:
+        numerator, denominator = blur(residual), blur(weight) + SPREAD_EPS
+        spread = depth + (g + a) * numerator / denominator
+        at_samples = depth + g * (s - depth) + a * numerator / denominator if a > 0.0 else depth + g * (s - depth)
+        out = np.where(valid, at_samples, spread).astype(np.float32)
+    if holes > 0.0:
+        d2, nearest = nearest_sample(sparse)
+        distance = np.sqrt(d2)
+        weight = np.clip((distance - np.float32(HOLE_START)) / np.float32(HOLE_FULL - HOLE_START), 0, 1) * np.clip(
+            (np.float32(REACH) - distance) / np.float32(REACH - HOLE_FADE), 0, 1
+        )
+        out = np.where(weight > 0, out + (np.float32(holes) * weight) * (nearest - out), out).astype(np.float32)
+    return out, g, a, holes

@@ -19,11 +19,12 @@ def _shared_case():
 
 def test_the_runtime_and_training_agree_on_the_shared_case():
     depth, samples = _shared_case()
-    out, gain, averaged = pass_through.apply(depth, samples)
+    out, gain, averaged, holes = pass_through.apply(depth, samples)
     assert gain == pytest.approx(0.7583333, abs=1e-6) and averaged == 0.0
-    assert pass_through.gains(depth, samples)[2] == pytest.approx(0.02725, abs=1e-7)
-    assert float(out.astype(np.float64).sum()) == pytest.approx(1948.1734, abs=1e-3)
-    for (yy, xx), want in (((16, 3), 1.556816), ((15, 20), 1.4109938), ((0, 0), 0.97944915), ((29, 39), 2.280223)):
+    assert holes == pytest.approx(0.09479166, abs=1e-6)  # one sample in 11: just past the gate
+    assert pass_through.gains(depth, samples)[3] == pytest.approx(0.02725, abs=1e-7)
+    assert float(out.astype(np.float64).sum()) == pytest.approx(1948.1657, abs=1e-3)
+    for (yy, xx), want in (((16, 3), 1.556816), ((15, 20), 1.4141325), ((0, 0), 0.97944915), ((29, 39), 2.276124)):
         assert out[yy, xx] == pytest.approx(want, abs=1e-5)
 
 
@@ -31,14 +32,14 @@ def test_accurate_samples_pass_through_and_noisy_or_dense_ones_do_not():
     depth = np.full((30, 40), 2.0, np.float32)
     has = np.zeros_like(depth, bool)
     has[::2, ::3] = True
-    out, gain, _ = pass_through.apply(depth, np.where(has, 2.02, 0).astype(np.float32))
+    out, gain, _, _ = pass_through.apply(depth, np.where(has, 2.02, 0).astype(np.float32))
     assert gain == 1.0 and np.all(out[has] == np.float32(2.02))
     assert np.all((out[~has] >= 2.0) & (out[~has] < 2.02))
     noisy = np.where(has, np.where(np.arange(40) % 2 == 0, 2.6, 1.4), 0).astype(np.float32)
-    out, gain, averaged = pass_through.apply(depth, noisy)
-    assert gain == averaged == 0.0 and np.array_equal(out, depth)
+    out, gain, averaged, holes = pass_through.apply(depth, noisy)
+    assert gain == averaged == holes == 0.0 and np.array_equal(out, depth)
     # dense and 2.5 % off: not written through, and past the averaged gate too
-    out, gain, averaged = pass_through.apply(depth, np.full_like(depth, 2.05))
+    out, gain, averaged, _ = pass_through.apply(depth, np.full_like(depth, 2.05))
     assert gain == averaged == 0.0 and np.array_equal(out, depth)
 
 
@@ -47,7 +48,7 @@ def test_dense_accurate_samples_add_their_averaged_residual_as_the_runtime_does(
     h, w = 30, 40
     depth = np.full((h, w), 2.0, np.float32)
     samples = np.where(np.arange(h * w).reshape(h, w) % 7 == 0, 0, 2.01).astype(np.float32)
-    out, gain, averaged = pass_through.apply(depth, samples)
+    out, gain, averaged, _ = pass_through.apply(depth, samples)
     assert (gain, averaged) == (0.0, 1.0)
     assert np.all((out > 2.009) & (out < 2.01))
 
@@ -55,5 +56,37 @@ def test_dense_accurate_samples_add_their_averaged_residual_as_the_runtime_does(
 def test_no_valid_sample_changes_nothing():
     depth = np.full((8, 16), 3.0, np.float32)
     bad = np.tile(np.array([np.nan, -1.0, np.inf, 0.0], np.float32), (8, 4))
-    out, gain, averaged = pass_through.apply(depth, bad)
-    assert gain == averaged == 0.0 and np.array_equal(out, depth)
+    out, gain, averaged, holes = pass_through.apply(depth, bad)
+    assert gain == averaged == holes == 0.0 and np.array_equal(out, depth)
+
+
+def test_holes_in_dense_input_take_their_nearest_samples_value_as_the_runtime_does():
+    """The runtime's `holes_in_dense_input_take_…` test: rows 10..44 have no sample, 2 m above
+    them and 3 m below, and the net says 5 m inside the band."""
+    h, w = 80, 24
+    y = np.arange(h)[:, None].repeat(w, 1)
+    samples = np.where((y >= 10) & (y < 44), 0, np.where(y < 10, 2.0, 3.0)).astype(np.float32)
+    depth = np.where(samples > 0, samples, 5.0).astype(np.float32)
+    out, gain, averaged, holes = pass_through.apply(depth, samples)
+    assert (gain, averaged, holes) == (0.0, 1.0, 1.0)
+    for row in range(10, 44):
+        up, down = row + 1 - 10, 44 - row
+        distance, near = (up, 2.0) if up <= down else (down, 3.0)
+        weight = np.clip((distance - 2) / 4, 0, 1) * np.clip((16 - distance) / 8, 0, 1)
+        assert np.allclose(out[row], 5.0 + weight * (near - 5.0), atol=1e-6), row
+    assert out[26, 0] == 5.0 and out[16, 0] == 2.0
+
+
+def test_the_nearest_sample_map_is_the_exact_distance_within_reach():
+    from scipy import ndimage
+
+    rng = np.random.default_rng(3)
+    for density in (0.3, 0.02, 0.002):
+        sparse = np.where(rng.random((60, 70)) < density, rng.uniform(0.5, 5, (60, 70)), 0).astype(np.float32)
+        d2, nearest = pass_through.nearest_sample(sparse)
+        distance, (iy, ix) = ndimage.distance_transform_edt(sparse <= 0, return_indices=True)
+        within = distance <= pass_through.REACH
+        assert np.array_equal(d2[within], (distance[within] ** 2).astype(np.float32))
+        # the sample found lies at that distance (on a tie either may be the one taken)
+        assert np.all(np.isin(nearest[within], sparse[sparse > 0]))
+        assert np.all(np.isinf(d2[distance > pass_through.REACH * np.sqrt(2)]))
