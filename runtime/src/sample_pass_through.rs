@@ -394,23 +394,30 @@ fn for_each_where<T>(row: &[T], valid: impl Fn(&T) -> bool, mut f: impl FnMut(us
     }
 }
 
-/// Row `y` of the sparse input in metres, 0 where there is no valid sample.
+/// Row `y` of the sparse input in metres, 0 where there is no valid sample (the whole row
+/// where the plane is shorter than its stride says).
 #[inline(always)]
 fn sample_row(sparse: &SparseDepth<'_>, y: usize, out: &mut [f32]) {
     let start = y * sparse.stride_px;
     let end = start + out.len();
     match sparse.pixels {
-        DepthPixels::U16 { data, scale } => {
-            let per_raw = 1.0 / scale;
-            for (o, &raw) in out.iter_mut().zip(data.get(start..end).unwrap_or(&[])) {
-                *o = f32::from(raw) * per_raw;
+        DepthPixels::U16 { data, scale } => match data.get(start..end) {
+            Some(row) => {
+                let per_raw = 1.0 / scale;
+                for (o, &raw) in out.iter_mut().zip(row) {
+                    *o = f32::from(raw) * per_raw;
+                }
             }
-        }
-        DepthPixels::F32Metres { data } => {
-            for (o, &d) in out.iter_mut().zip(data.get(start..end).unwrap_or(&[])) {
-                *o = if is_valid_metres(d) { d } else { 0.0 };
+            None => out.fill(0.0),
+        },
+        DepthPixels::F32Metres { data } => match data.get(start..end) {
+            Some(row) => {
+                for (o, &d) in out.iter_mut().zip(row) {
+                    *o = if is_valid_metres(d) { d } else { 0.0 };
+                }
             }
-        }
+            None => out.fill(0.0),
+        },
     }
 }
 
@@ -721,6 +728,18 @@ mod tests {
             let stats_b = native.apply(&mut b, &sparse);
             assert_eq!((stats_a, a), (stats_b, b), "avx2 here: {}", native.avx2);
         }
+    }
+
+    #[test]
+    fn a_sample_plane_shorter_than_its_size_counts_its_missing_rows_as_empty() {
+        let (w, h) = (24, 80);
+        let (depth, samples) = banded(w, h, 10..44);
+        let mut short = depth.clone();
+        let stats = run(&mut short, &samples[..w * h / 2 + 7], w as u32, h as u32);
+        let mut cut = samples.clone();
+        cut[w * h / 2..].fill(0.0);
+        let mut want = depth.clone();
+        assert_eq!((stats, short), (run(&mut want, &cut, w as u32, h as u32), want));
     }
 
     #[test]
