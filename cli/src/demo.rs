@@ -57,6 +57,7 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
         seq: SequenceFlags { sensor: Some("paper".into()), ..SequenceFlags::default() },
         no_pose_refine: false,
         no_sample_pass_through: false,
+        save_sparse: false,
         quiet: false,
     })?;
     let report = evaluate::evaluate(&EvalArgs {

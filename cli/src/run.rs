@@ -4,7 +4,8 @@
 //! 5000 per metre indoors —, sensor resolution)
 //! listed in `depth.txt`, `trajectory.txt` (TUM format, T_world←cam), `timings.csv` (per
 //! frame and stage, ms), and `run.json` (what ran on what, latency percentiles, and the
-//! design §7 metrics when the folder has ground truth).
+//! design §7 metrics when the folder has ground truth); with `--save-sparse`, `sparse/` (the
+//! sparse input each frame was given).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -46,6 +47,12 @@ pub struct RunArgs {
     /// pass-through (docs/design.md §4, "Samples at sensor resolution"): for comparisons.
     #[arg(long)]
     pub no_sample_pass_through: bool,
+    /// Also write the sparse input each frame was given into `sparse/`, named as the frame's
+    /// depth map (16-bit, the sequence's depth factor, 0 = no sample): what `--corrupt` made,
+    /// to inspect; copied into the sequence as `sparse_<name>/`, a sensor folder for
+    /// `--sensor <name>`.
+    #[arg(long)]
+    pub save_sparse: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -91,6 +98,10 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
     let n = flags.frames.unwrap_or(seq.frames.len()).min(seq.frames.len());
     let depth_dir = args.out.join("depth");
     std::fs::create_dir_all(&depth_dir).map_err(|e| format!("{}: {e}", depth_dir.display()))?;
+    let sparse_dir = args.save_sparse.then(|| args.out.join("sparse"));
+    if let Some(dir) = &sparse_dir {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
 
     let (mw, mh) = engine.depth_size();
     let factor = seq.calibration.depth_factor;
@@ -116,6 +127,10 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
         let rgb = seq.rgb(k).map_err(|e| e.to_string())?;
         let gt = seq.depth(k).map_err(|e| e.to_string())?;
         let sparse = input.depth(&seq, k, &gt, &rgb)?;
+        if let (Some(dir), Some(name)) = (&sparse_dir, f.depth.file_name()) {
+            let encoded = dfinenet_sim::sequence::encode_prediction(&sparse, factor);
+            write_gray16(&dir.join(name), w, h, &encoded).map_err(|e| e.to_string())?;
+        }
         let frame = Frame {
             timestamp_us: (f.timestamp_s * 1e6).round() as u64,
             rgb: RgbImage::packed(&rgb, w, h),

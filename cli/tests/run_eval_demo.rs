@@ -128,6 +128,33 @@ fn run_then_eval_round_trip() {
 }
 
 #[test]
+fn saved_sparse_input_is_a_sensor_folder_that_gives_the_same_depth() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = sequence(dir.path());
+    let (first, again) = (dir.path().join("first"), dir.path().join("again"));
+    let run = |out: &Path, input: &[&str]| {
+        let mut args = vec!["run", "--input", s(&seq), "--out", s(out), "--quiet", "--frames", "3"];
+        args.extend_from_slice(input);
+        ok(&dfinenet(&args));
+    };
+    run(&first, &["--corrupt", "stereo", "--seed", "3", "--save-sparse"]);
+    let saved = first.join("sparse");
+    assert_eq!(std::fs::read_dir(&saved).unwrap().count(), 3);
+    // the frames' samples, 0 where there is none: the stereo model keeps most pixels, not all
+    let image =
+        dfinenet_sim::tum::read_png(&std::fs::read_dir(&saved).unwrap().next().unwrap().unwrap().path()).unwrap();
+    let kept = image.samples.iter().filter(|&&v| v > 0).count() as f64 / image.samples.len() as f64;
+    assert!((0.05..0.99).contains(&kept), "{kept}");
+    std::fs::rename(&saved, seq.join("sparse_saved")).unwrap();
+    run(&again, &["--sensor", "saved"]);
+    // the same samples up to the PNG's 0.2 mm steps: the same depth within a millimetre
+    for (a, b) in run_depths(&first).iter().zip(run_depths(&again)) {
+        let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-3, "{worst} m");
+    }
+}
+
+#[test]
 fn malformed_folders_get_errors_that_name_the_file_and_line() {
     let dir = tempfile::tempdir().unwrap();
     let seq = sequence(dir.path());

@@ -19,7 +19,7 @@
 //! depth edges and low texture, that the net fills less well than the nearest sample does: a
 //! pixel [`HOLE_START`] … [`HOLE_FULL`] pixels from any sample is blended towards its nearest
 //! sample's value, and back towards the net from [`HOLE_FADE`] to
-//! [`nearest_sample::REACH`] pixels, where the net extrapolates better (ToF's out-of-range
+//! [`HOLE_REACH`] pixels, where the net extrapolates better (ToF's out-of-range
 //! holes). Training's evaluation applies the same rule (`train/dfinenet_train/pass_through.py`).
 //!
 //! Memory: nine filtered rows of residuals and weights, the nearest-sample map's rows and a
@@ -61,8 +61,11 @@ pub const HOLE_DENSE_FULL: f32 = 0.16;
 pub const HOLE_START: f32 = 2.0;
 /// Distance from which it takes the nearest sample's value fully.
 pub const HOLE_FULL: f32 = 6.0;
+/// Distance (pixels) from which the hole fill keeps the net's depth: how far the nearest-sample
+/// map looks.
+pub const HOLE_REACH: usize = nearest_sample::REACH;
 /// Distance from which it goes back towards the net's depth, which it keeps from
-/// [`nearest_sample::REACH`] on (in the Python copy a fade to 12 pixels did 7–22 % worse on the
+/// [`HOLE_REACH`] on (in the Python copy a fade to 12 pixels did 7–22 % worse on the
 /// simulator's stereo).
 pub const HOLE_FADE: f32 = 8.0;
 /// Added to the filtered sample weight before dividing: where samples are few (a few hundred
@@ -255,7 +258,7 @@ impl SamplePassThrough {
                 self.write_row(depth, w, h, y, stats.gain, stats.averaged_gain);
             }
             if holes {
-                while self.nearest.pushed() < h && self.nearest.pushed() <= y + nearest_sample::REACH {
+                while self.nearest.pushed() < h && self.nearest.pushed() <= y + HOLE_REACH {
                     let ahead = self.ahead.get_mut(..w).unwrap_or(&mut []);
                     sample_row(sparse, self.nearest.pushed(), ahead);
                     self.nearest.push_row(ahead);
@@ -271,7 +274,7 @@ impl SamplePassThrough {
     fn fill_holes_row(&mut self, depth: &mut [f32], w: usize, y: usize, hole_gain: f32) {
         let (d2, nearest) = self.nearest.row(y);
         let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
-        let reach = nearest_sample::REACH as f32;
+        let reach = HOLE_REACH as f32;
         for ((d, &d2), &near) in row.iter_mut().zip(d2).zip(nearest) {
             let distance = d2.sqrt();
             let weight = ((distance - HOLE_START) / (HOLE_FULL - HOLE_START)).clamp(0.0, 1.0)
@@ -586,7 +589,7 @@ mod tests {
 
     /// The hole fill's weight at `distance` pixels from the nearest sample.
     fn hole_weight(distance: f32) -> f32 {
-        let reach = nearest_sample::REACH as f32;
+        let reach = HOLE_REACH as f32;
         ((distance - HOLE_START) / (HOLE_FULL - HOLE_START)).clamp(0.0, 1.0)
             * ((reach - distance) / (reach - HOLE_FADE)).clamp(0.0, 1.0)
     }
