@@ -57,6 +57,15 @@ pub const HOLE_DENSE_NONE: f32 = 0.08;
 /// the rule a ramp of 10 … 25 % did as well but on one sequence (corridor 106's simulated
 /// stereo at 19–24 % density: 41 mm against 38).
 pub const HOLE_DENSE_FULL: f32 = 0.16;
+/// Sample density from which a pixel next to a sample takes its value as well, not only one
+/// [`HOLE_START`] away. Input this dense (ToF, a depth camera's own map, 84–98 % on the training
+/// sequences, where stereo had 22–72 %) loses pixels mostly at depth edges: a missing pixel's
+/// neighbour lies on one of the two surfaces, the enlarged net between them. On the training
+/// sequences (as for [`HOLE_DENSE_FULL`]) ToF's RMSE fell 15–54 %, stereo's did not move; the
+/// fill from one pixel at every density did up to 7 % worse on stereo (in the Python copy).
+pub const EDGE_DENSE_NONE: f32 = 0.75;
+/// Sample density from which pixels next to a sample take its value fully.
+pub const EDGE_DENSE_FULL: f32 = 0.85;
 /// Distance to the nearest sample (pixels) from which a pixel starts taking its value.
 pub const HOLE_START: f32 = 2.0;
 /// Distance from which it takes the nearest sample's value fully.
@@ -109,12 +118,21 @@ pub struct PassThroughStats {
     /// 0 … 1: the weight of the nearest sample in the holes of dense input, the residual gate
     /// times the hole density gate ([`HOLE_DENSE_NONE`] … [`HOLE_DENSE_FULL`]).
     pub hole_gain: f32,
+    /// 0 … 1: how far the hole fill reaches pixels next to a sample too (near-full input:
+    /// [`EDGE_DENSE_NONE`] … [`EDGE_DENSE_FULL`]).
+    pub hole_edges: f32,
 }
 
 impl PassThroughStats {
     /// A frame with no usable sample (none valid, or a plane of another size): nothing done.
-    pub const NO_SAMPLES: Self =
-        Self { samples: 0, median_residual: f32::INFINITY, gain: 0.0, averaged_gain: 0.0, hole_gain: 0.0 };
+    pub const NO_SAMPLES: Self = Self {
+        samples: 0,
+        median_residual: f32::INFINITY,
+        gain: 0.0,
+        averaged_gain: 0.0,
+        hole_gain: 0.0,
+        hole_edges: 0.0,
+    };
 }
 
 /// The pass-through's buffers (see the module's documentation).
@@ -234,7 +252,8 @@ impl SamplePassThrough {
         let averaged_gain = averaged * (1.0 - sparseness);
         let holes = ((density - HOLE_DENSE_NONE) / (HOLE_DENSE_FULL - HOLE_DENSE_NONE)).clamp(0.0, 1.0);
         let hole_gain = agreement * holes;
-        PassThroughStats { samples: total, median_residual, gain, averaged_gain, hole_gain }
+        let hole_edges = ((density - EDGE_DENSE_NONE) / (EDGE_DENSE_FULL - EDGE_DENSE_NONE)).clamp(0.0, 1.0);
+        PassThroughStats { samples: total, median_residual, gain, averaged_gain, hole_gain, hole_edges }
     }
 
     /// Adds the spread residuals (× `gain + averaged`) and blends the samples in (× `gain`,
@@ -263,21 +282,24 @@ impl SamplePassThrough {
                     sample_row(sparse, self.nearest.pushed(), ahead);
                     self.nearest.push_row(ahead);
                 }
-                self.fill_holes_row(depth, w, y, stats.hole_gain);
+                self.fill_holes_row(depth, w, y, stats.hole_gain, stats.hole_edges);
             }
         }
     }
 
     /// Row `y` of the output blended towards each pixel's nearest sample, as far as its
-    /// distance's weight (`HOLE_START` … `HOLE_FULL`, `HOLE_FADE` … `REACH`) × `hole_gain`.
+    /// distance's weight (`HOLE_START` … `HOLE_FULL`, or from one pixel by `edges`; then
+    /// `HOLE_FADE` … `REACH`) × `hole_gain`.
     #[inline(always)]
-    fn fill_holes_row(&mut self, depth: &mut [f32], w: usize, y: usize, hole_gain: f32) {
+    fn fill_holes_row(&mut self, depth: &mut [f32], w: usize, y: usize, hole_gain: f32, edges: f32) {
         let (d2, nearest) = self.nearest.row(y);
         let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
         let reach = HOLE_REACH as f32;
         for ((d, &d2), &near) in row.iter_mut().zip(d2).zip(nearest) {
             let distance = d2.sqrt();
-            let weight = ((distance - HOLE_START) / (HOLE_FULL - HOLE_START)).clamp(0.0, 1.0)
+            // at a sample the distance is 0; every other pixel is at least 1 from its nearest
+            let from_edges = edges * distance.min(1.0);
+            let weight = ((distance - HOLE_START) / (HOLE_FULL - HOLE_START)).clamp(0.0, 1.0).max(from_edges)
                 * ((reach - distance) / (reach - HOLE_FADE)).clamp(0.0, 1.0);
             // no sample within reach: weight 0, the depth (even a NaN one) as it was
             *d = if weight > 0.0 { *d + (hole_gain * weight) * (near - *d) } else { *d };
@@ -537,8 +559,9 @@ mod tests {
     #[test]
     fn dense_accurate_samples_add_their_averaged_residual_without_being_written() {
         let (w, h) = (40, 30);
-        // ToF-like: every pixel but every seventh has a sample, 0.5 % high
-        let samples: Vec<f32> = (0..w * h).map(|i| if i % 7 == 0 { 0.0 } else { 2.01 }).collect();
+        // dense: every pixel but every third has a sample (67 %, below the edge fill's
+        // density: no hole pixel is as far as HOLE_START), 0.5 % high
+        let samples: Vec<f32> = (0..w * h).map(|i| if i % 3 == 0 { 0.0 } else { 2.01 }).collect();
         let mut depth = vec![2.0f32; w * h];
         let stats = run(&mut depth, &samples, w as u32, h as u32);
         assert_eq!((stats.gain, stats.averaged_gain), (0.0, 1.0), "{stats:?}");
@@ -730,6 +753,47 @@ mod tests {
             let mut b = depth.clone();
             let stats_b = native.apply(&mut b, &sparse);
             assert_eq!((stats_a, a), (stats_b, b), "avx2 here: {}", native.avx2);
+        }
+    }
+
+    #[test]
+    fn near_full_input_fills_its_one_pixel_holes_from_the_next_sample() {
+        let (w, h) = (40, 30);
+        // samples everywhere but on every tenth column (90 %): 2 m left of it, 3 m right, and
+        // a net that agrees with them but says 2.5 m in the gaps (an enlarged depth edge)
+        let gap = |i: usize| (i % w) % 10 == 5;
+        let samples: Vec<f32> = (0..w * h)
+            .map(|i| {
+                if gap(i) {
+                    0.0
+                } else if (i % w) % 10 < 5 {
+                    2.0
+                } else {
+                    3.0
+                }
+            })
+            .collect();
+        let depth: Vec<f32> = samples.iter().map(|&s| if s > 0.0 { s } else { 2.5 }).collect();
+        let mut out = depth.clone();
+        let stats = run(&mut out, &samples, w as u32, h as u32);
+        assert_eq!((stats.hole_gain, stats.hole_edges), (1.0, 1.0), "{stats:?}");
+        for (i, (&d, &s)) in out.iter().zip(&samples).enumerate() {
+            // a gap's nearest sample is its left neighbour (ties go left)
+            let want = if gap(i) { 2.0 } else { s };
+            assert_eq!(d, want, "pixel {i}");
+        }
+        // at 60 % (every tenth column and its three right neighbours gone) the pixels next to a
+        // sample keep the net's depth: stereo-like input, whose holes are not edges
+        let sparser: Vec<f32> =
+            samples.iter().enumerate().map(|(i, &s)| if (5..9).contains(&((i % w) % 10)) { 0.0 } else { s }).collect();
+        let mut out = depth.clone();
+        let stats = run(&mut out, &sparser, w as u32, h as u32);
+        assert!(stats.hole_gain == 1.0 && stats.hole_edges == 0.0, "{stats:?}");
+        for (i, &d) in out.iter().enumerate() {
+            if (5..9).contains(&((i % w) % 10)) {
+                // 1 or 2 pixels from a sample: below HOLE_START, the net's (its residual is 0)
+                assert_eq!(d, depth[i], "pixel {i}");
+            }
         }
     }
 

@@ -11,7 +11,9 @@ residual alone, by the averaged gain: AVERAGED_FULL … AVERAGED_NONE on the sam
 the density gate's complement. Input denser than HOLE_DENSE_NONE (stereo, ToF) then has each
 pixel HOLE_START … HOLE_FULL pixels from any sample blended towards its nearest sample's value,
 back towards the net from HOLE_FADE to REACH pixels, by the residual gate times the hole
-density gate (HOLE_DENSE_NONE … HOLE_DENSE_FULL). The median is read off the same histogram as
+density gate (HOLE_DENSE_NONE … HOLE_DENSE_FULL); near-full input (EDGE_DENSE_NONE …
+EDGE_DENSE_FULL), whose holes are edge dropouts, has the pixels next to a sample take its value
+too. The median is read off the same histogram as
 the runtime's (200 bins below GATE_NONE, the upper edge of the median's bin), and the nearest
 sample breaks ties as the runtime's map does (`runtime/src/nearest_sample.rs`: the sample above,
 then the smaller |dx|, then the left), so both give the same answer.
@@ -26,6 +28,7 @@ GATE_FULL, GATE_NONE = 0.02, 0.05
 DENSE_FULL, DENSE_NONE = 0.25, 0.5
 AVERAGED_FULL, AVERAGED_NONE = 0.01, 0.02
 HOLE_DENSE_NONE, HOLE_DENSE_FULL = 0.08, 0.16
+EDGE_DENSE_NONE, EDGE_DENSE_FULL = 0.75, 0.85
 HOLE_START, HOLE_FULL, HOLE_FADE, REACH = 2.0, 6.0, 8.0, 16
 SPREAD_EPS = 0.02
 BINS = 200
@@ -111,7 +114,10 @@ def apply(depth: np.ndarray, sparse: np.ndarray) -> tuple[np.ndarray, float, flo
     if holes > 0.0:
         d2, nearest = nearest_sample(sparse)
         distance = np.sqrt(d2)
-        weight = np.clip((distance - np.float32(HOLE_START)) / np.float32(HOLE_FULL - HOLE_START), 0, 1) * np.clip(
+        density = np.float32(valid.sum()) / np.float32(valid.size)
+        edges = np.clip((density - np.float32(EDGE_DENSE_NONE)) / (np.float32(EDGE_DENSE_FULL) - np.float32(EDGE_DENSE_NONE)), 0, 1)
+        near = np.clip((distance - np.float32(HOLE_START)) / np.float32(HOLE_FULL - HOLE_START), 0, 1)
+        weight = np.maximum(near, np.float32(edges) * np.minimum(distance, np.float32(1))) * np.clip(
             (np.float32(REACH) - distance) / np.float32(REACH - HOLE_FADE), 0, 1
         )
         out = np.where(weight > 0, out + (np.float32(holes) * weight) * (nearest - out), out).astype(np.float32)

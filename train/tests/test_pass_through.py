@@ -47,7 +47,7 @@ def test_dense_accurate_samples_add_their_averaged_residual_as_the_runtime_does(
     """The first case of the runtime's `dense_accurate_samples_add_…` test."""
     h, w = 30, 40
     depth = np.full((h, w), 2.0, np.float32)
-    samples = np.where(np.arange(h * w).reshape(h, w) % 7 == 0, 0, 2.01).astype(np.float32)
+    samples = np.where(np.arange(h * w).reshape(h, w) % 3 == 0, 0, 2.01).astype(np.float32)
     out, gain, averaged, _ = pass_through.apply(depth, samples)
     assert (gain, averaged) == (0.0, 1.0)
     assert np.all((out > 2.009) & (out < 2.01))
@@ -75,6 +75,20 @@ def test_holes_in_dense_input_take_their_nearest_samples_value_as_the_runtime_do
         weight = np.clip((distance - 2) / 4, 0, 1) * np.clip((16 - distance) / 8, 0, 1)
         assert np.allclose(out[row], 5.0 + weight * (near - 5.0), atol=1e-6), row
     assert out[26, 0] == 5.0 and out[16, 0] == 2.0
+
+
+def test_near_full_input_fills_its_one_pixel_holes_as_the_runtime_does():
+    """The runtime's `near_full_input_fills_…` test: every tenth column missing (90 % density),
+    2 m left of it and 3 m right, the net says 2.5 m there; at 60 % the gaps keep the net's."""
+    h, w = 30, 40
+    x = np.arange(w)[None, :].repeat(h, 0) % 10
+    samples = np.where(x == 5, 0, np.where(x < 5, 2.0, 3.0)).astype(np.float32)
+    depth = np.where(samples > 0, samples, 2.5).astype(np.float32)
+    out, _, _, holes = pass_through.apply(depth, samples)
+    assert holes == 1.0 and np.array_equal(out, np.where(x == 5, 2.0, samples))
+    sparser = np.where((x >= 5) & (x < 9), 0, samples).astype(np.float32)
+    out, _, _, holes = pass_through.apply(depth, sparser)
+    assert holes == 1.0 and np.array_equal(out, depth)
 
 
 def test_the_nearest_sample_map_is_the_exact_distance_within_reach():
