@@ -18,9 +18,11 @@
 //! fades out). Input of more than [`HOLE_DENSE_NONE`] density (stereo, ToF) has holes, at
 //! depth edges and low texture, that the net fills less well than the nearest sample does: a
 //! pixel [`HOLE_START`] … [`HOLE_FULL`] pixels from any sample is blended towards its nearest
-//! sample's value, and back towards the net from [`HOLE_FADE`] to
-//! [`HOLE_REACH`] pixels, where the net extrapolates better (ToF's out-of-range
-//! holes). Training's evaluation applies the same rule (`train/dfinenet_train/pass_through.py`).
+//! sample's value, and back towards the net from [`HOLE_FADE`] to [`HOLE_REACH`] pixels,
+//! where on the training sequences the net did better than a copy from far away; in near-full
+//! input ([`EDGE_DENSE_NONE`] … [`EDGE_DENSE_FULL`]), whose holes are edge dropouts, the pixels
+//! next to a sample take its value too. Training's evaluation applies the same rule
+//! (`train/dfinenet_train/pass_through.py`).
 //!
 //! Memory: nine filtered rows of residuals and weights, the nearest-sample map's rows and a
 //! few row buffers, made once for the widest sensor a frame may have; a frame allocates
