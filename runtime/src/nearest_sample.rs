@@ -14,8 +14,6 @@
 //! costs a step or two and only holes cost more. Memory: `REACH + 1` rows of samples and a few
 //! rows, made once for the widest sensor; a frame allocates nothing.
 
-use crate::frame::MAX_SENSOR_SIDE_PX;
-
 /// How far a pixel looks for its nearest sample, in pixels.
 pub const REACH: usize = 16;
 /// Rows of samples kept: the row asked for and the `REACH` pushed below it.
@@ -52,11 +50,8 @@ pub struct NearestSample {
 }
 
 impl NearestSample {
-    /// Buffers for rows up to [`MAX_SENSOR_SIDE_PX`] wide.
-    pub fn new() -> Self {
-        Self::with_max_width(MAX_SENSOR_SIDE_PX as usize)
-    }
-
+    /// Buffers for rows up to `max_width` pixels wide (the pass-through makes them for its widest
+    /// sensor).
     pub(crate) fn with_max_width(max_width: usize) -> Self {
         let padded = max_width.next_multiple_of(LANES);
         Self {
@@ -90,20 +85,17 @@ impl NearestSample {
         self.pushed
     }
 
-    /// Pushes the next row's samples (metres, 0 = none; `start`'s width, a shorter row is
-    /// taken as no samples). A row may be asked for once the `REACH` rows below it (or all the
-    /// frame's rows) are pushed.
+    /// Pushes the next row's samples (metres, 0 = none), written by `fill` straight into the
+    /// ring's slot of `start`'s width. A row may be asked for once the `REACH` rows below it
+    /// (or all the frame's rows) are pushed.
     #[inline(always)]
-    pub fn push_row(&mut self, samples: &[f32]) {
+    pub fn push_row(&mut self, fill: impl FnOnce(&mut [f32])) {
         let (w, p) = (self.width, self.padded);
         let slot = (self.pushed % RING) * p;
         self.pushed += 1;
         let Some(row) = self.ring.get_mut(slot..slot + p) else { return };
         let (own, pad) = row.split_at_mut(w.min(p));
-        match samples.get(..w) {
-            Some(samples) => own.copy_from_slice(samples),
-            None => own.fill(0.0),
-        }
+        fill(own);
         pad.fill(0.0);
     }
 
@@ -161,12 +153,6 @@ impl NearestSample {
             &mut self.values[..p],
         );
         (&self.d2[..w], &self.values[..w])
-    }
-}
-
-impl Default for NearestSample {
-    fn default() -> Self {
-        Self::new()
     }
 }
 
@@ -230,7 +216,7 @@ mod tests {
         for y in 0..h {
             while nearest.pushed() < h && nearest.pushed() <= y + REACH {
                 let r = nearest.pushed();
-                nearest.push_row(&samples[r * w..(r + 1) * w]);
+                nearest.push_row(|row| row.copy_from_slice(&samples[r * w..(r + 1) * w]));
             }
             let (d, v) = nearest.row(y);
             d2.extend_from_slice(d);
@@ -328,7 +314,7 @@ mod tests {
         assert!(d2.iter().all(|&d| d == FAR));
         let mut nearest = NearestSample::with_max_width(8);
         nearest.start(9);
-        nearest.push_row(&[1.0; 9]);
+        nearest.push_row(|row| row.fill(1.0));
         assert!(nearest.row(0).0.is_empty());
     }
 }

@@ -149,10 +149,9 @@ pub struct SamplePassThrough {
     padded_weight: Vec<f32>,
     /// `RING` rows of samples in metres (0 = none), row `y` in slot `y % RING`.
     samples: Vec<f32>,
-    /// Each pixel's nearest sample, for the hole fill, and the row of samples it is pushed
-    /// (`REACH` rows ahead of the row written).
+    /// Each pixel's nearest sample, for the hole fill (its rows pushed `REACH` ahead of the
+    /// row written).
     nearest: NearestSample,
-    ahead: Vec<f32>,
     /// Whether this CPU runs the AVX2 build of the filtering (the same arithmetic, 8 lanes).
     avx2: bool,
 }
@@ -172,7 +171,6 @@ impl SamplePassThrough {
             padded_weight: vec![0.0; max_width + 2 * RADIUS],
             samples: vec![0.0; RING * max_width],
             nearest: NearestSample::with_max_width(max_width),
-            ahead: vec![0.0; max_width],
             avx2: avx2_available(),
         }
     }
@@ -280,9 +278,8 @@ impl SamplePassThrough {
             }
             if holes {
                 while self.nearest.pushed() < h && self.nearest.pushed() <= y + HOLE_REACH {
-                    let ahead = self.ahead.get_mut(..w).unwrap_or(&mut []);
-                    sample_row(sparse, self.nearest.pushed(), ahead);
-                    self.nearest.push_row(ahead);
+                    let r = self.nearest.pushed();
+                    self.nearest.push_row(|row| sample_row(sparse, r, row));
                 }
                 self.fill_holes_row(depth, w, y, stats.hole_gain, stats.hole_edges);
             }
