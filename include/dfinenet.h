@@ -109,7 +109,8 @@
 #define DFN_REFINE_START_NETWORK 1
 
 /**
- * `dfn_pose_refine.start`: it started from the constant-velocity prior (the last motion again).
+ * `dfn_pose_refine.start`: it started from the constant-velocity prior (the last motion at the
+ * same velocity over this frame's interval).
  */
 #define DFN_REFINE_START_CONSTANT_VELOCITY 2
 
@@ -117,6 +118,12 @@
  * `dfn_pose_refine.start`: it started from no motion.
  */
 #define DFN_REFINE_START_IDENTITY 3
+
+/**
+ * `dfn_pose_refine.start`: it started from a rotation fitted from no motion on the coarsest
+ * pyramid level (a fast turn, which a fit from no motion mistakes for a sideways shift).
+ */
+#define DFN_REFINE_START_ROTATION 4
 
 /**
  * No previous frame (first frame, after reset or drop): relative pose is identity.

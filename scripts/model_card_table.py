@@ -107,9 +107,54 @@ if "kitti_velodyne" in reports:
 
 # Pose: the longer pose-only runs of the script (pose_<sequence>.json) where there are some,
 # else the depth runs' first frames.
-poses = {p.stem[len("pose_") :]: json.loads(p.read_text())["ours"] for p in sorted(out.glob("pose_*.json"))}
-pose_runs = {s: poses.get(s) or reports[f"{s}_paper"]["ours"] for s in real + sim if s in poses or f"{s}_paper" in reports}
+pose_reports = {p.stem[len("pose_") :]: json.loads(p.read_text()) for p in sorted(out.glob("pose_*.json"))}
+pose_reports = {s: pose_reports.get(s) or reports[f"{s}_paper"] for s in real + sim if s in pose_reports or f"{s}_paper" in reports}
+pose_runs = {s: r["ours"] for s, r in pose_reports.items()}
 KINDS = ("pose", "identity_pose", "constant_velocity_pose", "constant_velocity_truth_pose")
+
+
+def _positions(path: Path) -> list[tuple[float, list[float]]]:
+    rows = (line.split() for line in path.read_text().splitlines() if line.strip() and not line.startswith("#"))
+    return sorted((float(r[0]), [float(v) for v in r[1:4]]) for r in rows)
+
+
+def truth_jitter_floor_mm(report: dict) -> float | None:
+    """The frame-to-frame RPE (translation, mm) that noise in the ground truth alone gives.
+
+    Ground truth from a tracker (7-Scenes: KinectFusion) jitters from pose to pose; a perfect
+    estimate is then scored with that jitter. Per axis, the second difference of the true
+    positions at the run's frame times is acceleration plus jitter j_{k+1} − 2j_k + j_{k−1}:
+    white jitter of variance σ² adds 6σ² to its variance and −4σ² to its lag-1 covariance,
+    while an acceleration that changes smoothly from frame to frame adds about as much to
+    both; so σ² ≈ (variance − lag-1 covariance) / 10, and the RPE of a perfect estimate is
+    √2·σ summed over the axes. An upper estimate: motion that is not smooth counts as jitter.
+    """
+    try:
+        truth = _positions(Path(report["gt"]) / "groundtruth.txt")
+        times = [t for t, _ in _positions(Path(report["pred"]) / "trajectory.txt")]
+    except (KeyError, OSError, ValueError, IndexError):
+        return None
+    ts = [t for t, _ in truth]
+    at = []
+    for t in times:  # linear interpolation, as TUM ground truth runs at its own rate
+        i = min(max(1, next((k for k in range(len(ts)) if ts[k] >= t), len(ts) - 1)), len(ts) - 1)
+        (t0, p0), (t1, p1) = truth[i - 1], truth[i]
+        w = 0.0 if t1 == t0 else min(max((t - t0) / (t1 - t0), 0.0), 1.0)
+        at.append([a + w * (b - a) for a, b in zip(p0, p1)])
+    if len(at) < 5:
+        return None
+    # velocity differences times the mean interval: the second difference, also where frame
+    # times are uneven (TUM's are)
+    step = (times[-1] - times[0]) / (len(times) - 1)
+    sigma2 = 0.0
+    for axis in range(3):
+        v = [(b[axis] - a[axis]) / max(t1 - t0, 1e-9) for a, b, t0, t1 in zip(at, at[1:], times, times[1:])]
+        d = [(b - a) * step for a, b in zip(v, v[1:])]
+        m = mean(d)
+        var = mean((v - m) ** 2 for v in d)
+        cov1 = mean((a - m) * (b - m) for a, b in zip(d, d[1:]))
+        sigma2 += max(var - cov1, 0.0) / 10
+    return (2 * sigma2) ** 0.5 * 1000
 
 
 def cells(runs: list[dict], key: str, scale: float, fmt: str) -> str:
@@ -117,8 +162,8 @@ def cells(runs: list[dict], key: str, scale: float, fmt: str) -> str:
 
 
 print("**Pose (paper-protocol input), per sequence: ours / identity / constant velocity from our own past (CV own, causal) / constant velocity from the true past (CV true)**\n")
-print("| sequence | frames | RPE trans (mm) | RPE rot (deg) | path scale (ours) | targets |")
-print("|---|---:|---|---|---:|---|")
+print("| sequence | frames | RPE trans (mm) | RPE rot (deg) | path scale (ours) | truth's own jitter (mm) | targets |")
+print("|---|---:|---|---|---:|---:|---|")
 pose_verdicts = []
 for s, o in pose_runs.items():
     runs = [o.get(k) or {} for k in KINDS]
@@ -133,8 +178,10 @@ for s, o in pose_runs.items():
     failed = [k for k, ok in checks.items() if not ok]
     pose_verdicts.append((s, not failed))
     verdict = "PASS" if not failed else "FAIL: " + ", ".join(failed)
-    print(f"| {s} | {ours['poses']} | {cells(runs, 'rpe_trans_rmse_m', 1000, '.1f')} | {cells(runs, 'rpe_rot_rmse_deg', 1, '.3f')} | {ours.get('path_scale', 0.0):.2f} | {verdict} |")
+    floor = truth_jitter_floor_mm(pose_reports[s])
+    print(f"| {s} | {ours['poses']} | {cells(runs, 'rpe_trans_rmse_m', 1000, '.1f')} | {cells(runs, 'rpe_rot_rmse_deg', 1, '.3f')} | {ours.get('path_scale', 0.0):.2f} | {'–' if floor is None else format(floor, '.1f')} | {verdict} |")
 if pose_verdicts:
+    print("\n(*truth's own jitter*: the translation RPE a perfect estimate would score against this ground truth, estimated from its second differences — `truth_jitter_floor_mm` in scripts/model_card_table.py; an upper estimate.)\n")
     print(f"\n**Pose targets: {sum(ok for _, ok in pose_verdicts)} of {len(pose_verdicts)} sequences PASS** (RPE translation and rotation ≤ 0.5 × identity and below CV own, path scale within 10 %)\n")
     print("**Pose over longer spans, same runs: ours / identity / CV own / CV true** (ATE after a rigid and after a similarity alignment; RPE over 1 s, – where a run is shorter)\n")
     print("| sequence | ATE (m) | ATE sim(3) (m) | RPE 1 s trans (mm) | RPE 1 s rot (deg) |")

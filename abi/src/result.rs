@@ -6,10 +6,14 @@
 pub const DFN_REFINE_START_NONE: u32 = 0;
 /// `dfn_pose_refine.start`: it started from the pose graph's estimate.
 pub const DFN_REFINE_START_NETWORK: u32 = 1;
-/// `dfn_pose_refine.start`: it started from the constant-velocity prior (the last motion again).
+/// `dfn_pose_refine.start`: it started from the constant-velocity prior (the last motion at the
+/// same velocity over this frame's interval).
 pub const DFN_REFINE_START_CONSTANT_VELOCITY: u32 = 2;
 /// `dfn_pose_refine.start`: it started from no motion.
 pub const DFN_REFINE_START_IDENTITY: u32 = 3;
+/// `dfn_pose_refine.start`: it started from a rotation fitted from no motion on the coarsest
+/// pyramid level (a fast turn, which a fit from no motion mistakes for a sideways shift).
+pub const DFN_REFINE_START_ROTATION: u32 = 4;
 
 /// No previous frame (first frame, after reset or drop): relative pose is identity.
 pub const DFN_FLAG_NO_PREVIOUS_FRAME: u32 = 1;

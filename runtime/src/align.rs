@@ -7,10 +7,15 @@
 //!   computed once per level; each iteration only warps, samples and accumulates the 6×6
 //!   normal equations. Huber weights on the residual; a fixed number of iterations per level
 //!   (early exit only on a negligible step), so the cost per frame is bounded.
-//! - **Start**: the candidate with the lowest photometric cost on the coarsest level among the
-//!   pose graph's estimate, the constant-velocity prior (the last motion again) and no motion.
+//! - **Start**: the candidate with the lowest photometric cost after its own fit on the
+//!   coarsest level, among the pose graph's estimate, the constant-velocity prior (the last
+//!   motion at the same velocity), no motion and a rotation alone fitted from no motion (a
+//!   fast turn).
+//! - **Motion prior**: with a constant-velocity prior, its departure from the estimate is a
+//!   term of the cost (Kerl et al. 2013), weighed against the photometric term by the
+//!   residual variance, so what the image cannot fix comes from the last motion.
 //! - **Answer**: the refined pose, unless it warps too few pixels or ends with a higher cost
-//!   than its start on the finest level; then the start is kept. Either way a quality figure
+//!   (the prior's term included) than its start on the finest level; then the start is kept. Either way a quality figure
 //!   (cost, inlier share, warped share, iterations) comes with it.
 //!
 //! Everything runs at the depth graph's input resolution and three halvings of it, on the
@@ -57,6 +62,20 @@ pub const MIN_WARPED_SHARE: f32 = 0.3;
 /// 0.25, the unit test). Real consecutive frames: median 0.84, 5th percentile 0.43, lowest
 /// 0.28 over 300 frames of TUM fr1_xyz (hand-held, motion blur).
 pub const MIN_INLIER_SHARE: f32 = 0.25;
+/// How far (1 σ) one frame's motion departs from the last one's, for the motion prior,
+/// against the photometric term's information (its normal equations over the residual
+/// variance, which counts every pixel as independent: neighbours are not, so the figures are
+/// smaller than a true motion's change). Chosen on training sequences (paper protocol, four
+/// simulated 120-frame runs, a simulated street and 300 frames of 7-Scenes train): 0.5 mm
+/// lowered the translation error on every one against no prior (7-Scenes 5.58 → 5.35 mm,
+/// aerial room 2.67 → 2.40); 0.2 mm lowered 7-Scenes further (4.77) but doubled the
+/// translation error of the aerial room and shortened the street's path to 0.68 of its
+/// length. The rotation's σ changed nothing between 1 and 3 mrad; 0.1 mrad tripled the
+/// hand-held corridor's rotation error.
+const PRIOR_SIGMA_TRANSLATION_M: f64 = 0.0005;
+const PRIOR_SIGMA_ROTATION_RAD: f64 = 0.002;
+/// Gauss–Newton iterations of the rotation-only start on the coarsest level.
+const ROTATION_START_ITERATIONS: u32 = 8;
 /// A Gauss–Newton step smaller than this (translation m + rotation rad) ends a level early.
 const NEGLIGIBLE_STEP: f64 = 1e-6;
 
@@ -69,10 +88,12 @@ pub enum AlignStart {
     None = dfinenet_abi::DFN_REFINE_START_NONE as u8,
     /// The pose graph's estimate.
     Network = dfinenet_abi::DFN_REFINE_START_NETWORK as u8,
-    /// The constant-velocity prior: the previous frame's motion again.
+    /// The constant-velocity prior: the previous frame's motion at the same velocity.
     ConstantVelocity = dfinenet_abi::DFN_REFINE_START_CONSTANT_VELOCITY as u8,
     /// No motion.
     Identity = dfinenet_abi::DFN_REFINE_START_IDENTITY as u8,
+    /// A rotation fitted from no motion on the coarsest level (a fast turn).
+    Rotation = dfinenet_abi::DFN_REFINE_START_ROTATION as u8,
 }
 
 /// How the refinement of one frame went.
@@ -270,7 +291,7 @@ impl DirectAligner {
         &mut self,
         k: &Intrinsics,
         network: &Isometry3<f64>,
-        constant_velocity: &Isometry3<f64>,
+        constant_velocity: Option<&Isometry3<f64>>,
     ) -> (Isometry3<f64>, AlignQuality) {
         let mut quality = AlignQuality::default();
         if !self.has_previous {
@@ -280,43 +301,36 @@ impl DirectAligner {
         for (l, level) in self.levels.iter_mut().enumerate() {
             prepare_reference(level, &level_intrinsics(k, l), l == 0 && FINEST_CHECKERBOARD);
         }
-        let candidates = [
-            (AlignStart::Network, *network),
-            (AlignStart::ConstantVelocity, *constant_velocity),
-            (AlignStart::Identity, Isometry3::identity()),
-        ];
         let coarsest = LEVELS - 1;
-        let mut best = (AlignStart::Network, network.inverse(), f64::INFINITY);
-        if let Some(level) = self.levels.get(coarsest) {
+        let prior = constant_velocity.map(|p| MotionPrior::new(p.inverse()));
+        // every candidate is refined on the coarsest level (a few hundred pixels) and the one
+        // that ends lowest goes on: a start that fits worse before the fit can fit better after
+        let mut best = (AlignStart::Network, network.inverse(), network.inverse(), f64::INFINITY);
+        if let (Some(level), Some(&iterations)) = (self.levels.get(coarsest), ITERATIONS.get(coarsest)) {
             let kc = level_intrinsics(k, coarsest);
-            for (start, prev_from_cur) in candidates {
-                let cur_from_prev = prev_from_cur.inverse();
-                let n = accumulate(level, &kc, &cur_from_prev, false);
+            let candidates = [
+                Some((AlignStart::Network, *network)),
+                constant_velocity.map(|cv| (AlignStart::ConstantVelocity, *cv)),
+                Some((AlignStart::Identity, Isometry3::identity())),
+                Some((AlignStart::Rotation, rotation_from_identity(level, &kc))),
+            ];
+            for (start, prev_from_cur) in candidates.into_iter().flatten() {
+                let from = prev_from_cur.inverse();
+                let mut at = from;
+                quality.iterations += gauss_newton(level, &kc, &mut at, iterations, prior.as_ref());
+                let n = accumulate(level, &kc, &at, false);
                 let cost = if n.warped * 4 >= level.used.max(1) { n.cost / n.warped as f64 } else { f64::INFINITY };
-                if cost < best.2 {
-                    best = (start, cur_from_prev, cost);
+                if cost < best.3 {
+                    best = (start, from, at, cost);
                 }
             }
         }
         quality.start = best.0;
         let start = best.1;
-        let mut cur_from_prev = start;
-        for l in (0..LEVELS).rev() {
+        let mut cur_from_prev = best.2;
+        for l in (0..coarsest).rev() {
             let (Some(level), Some(&iterations)) = (self.levels.get(l), ITERATIONS.get(l)) else { continue };
-            let kl = level_intrinsics(k, l);
-            for _ in 0..iterations {
-                let n = accumulate(level, &kl, &cur_from_prev, true);
-                quality.iterations += 1;
-                let Some(step) = n.h.cholesky().map(|c| c.solve(&n.g)) else { break };
-                if !step.iter().all(|v| v.is_finite()) {
-                    break;
-                }
-                // inverse compositional update: T ← T · exp(Δ)⁻¹
-                cur_from_prev *= exp_se3(&step).inverse();
-                if step.norm() < NEGLIGIBLE_STEP {
-                    break;
-                }
-            }
+            quality.iterations += gauss_newton(level, &level_intrinsics(k, l), &mut cur_from_prev, iterations, prior.as_ref());
         }
         let Some(finest) = self.levels.first() else { return (*network, quality) };
         let kf = level_intrinsics(k, 0);
@@ -325,15 +339,120 @@ impl DirectAligner {
         let used = finest.used.max(1) as f32;
         let mean = |n: &Normal| if n.warped > 0 { n.cost / n.warped as f64 } else { f64::INFINITY };
         let inlier_share = |n: &Normal| if n.warped > 0 { n.inliers as f32 / n.warped as f32 } else { 0.0 };
+        // with a prior the refinement minimises photometric cost plus prior, so that is what
+        // it must have lowered: on the refined fit's residual scale
+        let total = |n: &Normal, at: &Isometry3<f64>| match &prior {
+            Some(prior) if n.warped > 0 && refined.warped > 0 => {
+                n.cost / MotionPrior::residual_variance(&refined) + prior.cost(at)
+            }
+            _ => mean(n),
+        };
         let keep = refined.warped as f32 >= MIN_WARPED_SHARE * used
             && inlier_share(&refined) >= MIN_INLIER_SHARE
-            && mean(&refined) <= mean(&at_start);
+            && total(&refined, &cur_from_prev) <= total(&at_start, &start);
         let (answer, stats) = if keep { (cur_from_prev, &refined) } else { (start, &at_start) };
         quality.refined = keep;
         quality.cost = if stats.warped > 0 { mean(stats) as f32 } else { 0.0 };
         quality.inlier_share = inlier_share(stats);
         quality.warped_share = stats.warped as f32 / used;
         (answer.inverse(), quality)
+    }
+}
+
+/// Up to `iterations` Gauss–Newton steps on `level` (fewer on a negligible step or a
+/// singular system); returns how many ran.
+fn gauss_newton(level: &Level, k: &[f32; 4], cur_from_prev: &mut Isometry3<f64>, iterations: u32, prior: Option<&MotionPrior>) -> u32 {
+    let mut ran = 0;
+    for _ in 0..iterations {
+        let mut n = accumulate(level, k, cur_from_prev, true);
+        ran += 1;
+        if let Some(prior) = prior {
+            prior.add_to(&mut n, cur_from_prev);
+        }
+        let Some(step) = n.h.cholesky().map(|c| c.solve(&n.g)) else { break };
+        if !step.iter().all(|v| v.is_finite()) {
+            break;
+        }
+        // inverse compositional update: T ← T · exp(Δ)⁻¹
+        *cur_from_prev *= exp_se3(&step).inverse();
+        if step.norm() < NEGLIGIBLE_STEP {
+            break;
+        }
+    }
+    ran
+}
+
+/// `T_prev←cur` of a pure rotation fitted on `level` from no motion: Gauss–Newton on the
+/// rotation block of the normal equations only. A fast turn moves the image further than a
+/// six-degree fit from no motion can follow on the coarsest level (it trades the turn for a
+/// sideways shift), a rotation-only fit has no such trade.
+fn rotation_from_identity(level: &Level, k: &[f32; 4]) -> Isometry3<f64> {
+    let mut cur_from_prev = Isometry3::identity();
+    for _ in 0..ROTATION_START_ITERATIONS {
+        let n = accumulate(level, k, &cur_from_prev, true);
+        let h = n.h.fixed_view::<3, 3>(3, 3).into_owned();
+        let g = n.g.fixed_rows::<3>(3).into_owned();
+        let Some(w) = h.cholesky().map(|c| c.solve(&g)) else { break };
+        if !w.iter().all(|v| v.is_finite()) {
+            break;
+        }
+        let step = Vector6::new(0.0, 0.0, 0.0, w.x, w.y, w.z);
+        cur_from_prev *= exp_se3(&step).inverse();
+        if w.norm() < NEGLIGIBLE_STEP {
+            break;
+        }
+    }
+    cur_from_prev.inverse()
+}
+
+/// The constant-velocity prior as a term of the Gauss–Newton cost (Kerl et al. 2013):
+/// ½·eᵀΛe with e the motion from the prior to the estimate, Λ the inverse of how far a
+/// frame's motion departs from the last one. The photometric normal equations are scaled to
+/// information by the level's residual variance at the current estimate, so a blurred or
+/// badly fitting frame leans on the prior and a sharp one hardly at all.
+struct MotionPrior {
+    cur_from_prev: Isometry3<f64>,
+    information: Vector6<f64>,
+}
+
+impl MotionPrior {
+    fn new(cur_from_prev: Isometry3<f64>) -> Self {
+        let t = PRIOR_SIGMA_TRANSLATION_M.powi(-2);
+        let r = PRIOR_SIGMA_ROTATION_RAD.powi(-2);
+        Self { cur_from_prev, information: Vector6::new(t, t, t, r, r, r) }
+    }
+
+    /// e: the estimate relative to the prior, in the coordinates of a step.
+    fn departure(&self, cur_from_prev: &Isometry3<f64>) -> Vector6<f64> {
+        let d = self.cur_from_prev.inverse() * cur_from_prev;
+        let w = d.rotation.scaled_axis();
+        let v = d.translation.vector;
+        Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z)
+    }
+
+    fn cost(&self, cur_from_prev: &Isometry3<f64>) -> f64 {
+        let e = self.departure(cur_from_prev);
+        0.5 * e.component_mul(&self.information).dot(&e)
+    }
+
+    /// Mean squared residual of a fit (2 × its mean Huber cost), floored so a perfect fit
+    /// cannot make the photometric term infinitely sure.
+    fn residual_variance(n: &Normal) -> f64 {
+        (2.0 * n.cost / n.warped.max(1) as f64).max(1e-6)
+    }
+
+    /// Adds the prior to the step's equations: with the update T·exp(δ)⁻¹, the departure
+    /// after the step is e − δ to first order, so Λ joins H and Λe joins g.
+    fn add_to(&self, n: &mut Normal, cur_from_prev: &Isometry3<f64>) {
+        if n.warped == 0 {
+            return;
+        }
+        let s = 1.0 / Self::residual_variance(n);
+        let e = self.departure(cur_from_prev);
+        n.h *= s;
+        n.g *= s;
+        n.h += Matrix6::from_diagonal(&self.information);
+        n.g += e.component_mul(&self.information);
     }
 }
 
@@ -651,6 +770,10 @@ mod tests {
     /// A textured plane Z = 2 m in the first camera, seen from a camera at `prev_from_cur`
     /// (identity: the first camera), as normalised CHW grey-in-RGB.
     fn render(prev_from_cur: &Isometry3<f64>) -> Vec<f32> {
+        render_textured(prev_from_cur, texture)
+    }
+
+    fn render_textured(prev_from_cur: &Isometry3<f64>, texture: fn(f64, f64) -> f32) -> Vec<f32> {
         let mut grey = vec![0.0f32; W * H];
         let centre = prev_from_cur.translation.vector;
         for y in 0..H {
@@ -683,7 +806,7 @@ mod tests {
         let truth = Isometry3::from_parts(Translation3::new(0.03, -0.02, 0.04), rotation_xyz(0.01, -0.015, 0.02));
         let mut a = aligner_with_previous(&render(&Isometry3::identity()), PLANE_Z_M as f32);
         a.set_current_image(&render(&truth));
-        let (got, q) = a.align(&K, &Isometry3::identity(), &Isometry3::identity());
+        let (got, q) = a.align(&K, &Isometry3::identity(), None);
         let (t_err, r_err) = errors(&got, &truth);
         assert!(q.refined, "{q:?}");
         assert!(t_err < 0.003 && r_err < 0.1, "error {:.1} mm {:.3}°, {q:?}", t_err * 1e3, r_err);
@@ -703,20 +826,54 @@ mod tests {
         a.set_current_depth(&depth, W, H);
         a.commit();
         a.set_current_image(&render(&truth));
-        let (got, q) = a.align(&K, &Isometry3::identity(), &Isometry3::identity());
+        let (got, q) = a.align(&K, &Isometry3::identity(), None);
         let scale = got.translation.vector.norm() / truth.translation.vector.norm();
         assert!(q.refined && (scale - 1.0).abs() < 0.05, "scale {scale:.3}, {q:?}");
     }
 
     #[test]
-    fn starts_from_the_candidate_that_fits_best() {
+    fn a_far_off_network_estimate_loses_to_a_candidate_that_fits() {
         let truth = Isometry3::from_parts(Translation3::new(0.05, 0.0, 0.0), rotation_xyz(0.0, 0.02, 0.0));
         let mut a = aligner_with_previous(&render(&Isometry3::identity()), PLANE_Z_M as f32);
         a.set_current_image(&render(&truth));
         let far_off = Isometry3::from_parts(Translation3::new(-0.3, 0.2, 0.0), rotation_xyz(0.1, 0.0, 0.0));
-        let (got, q) = a.align(&K, &far_off, &truth);
-        assert_eq!(q.start, AlignStart::ConstantVelocity);
+        let (got, q) = a.align(&K, &far_off, Some(&truth));
+        assert_ne!(q.start, AlignStart::Network, "{q:?}");
         assert!(errors(&got, &truth).0 < 0.003, "{q:?}");
+    }
+
+    #[test]
+    fn a_fast_turn_is_found_from_no_motion() {
+        // a 20° turn in one frame, 48 px at the finest level: a six-degree fit from no motion
+        // (the network's estimate is no motion here too) ended 20° off without the
+        // rotation-only start; a low-frequency texture, since the plain one repeats every
+        // 0.9 m, less than this turn sweeps over the plane
+        fn aperiodic(x: f64, y: f64) -> f32 {
+            (0.5 * (2.3 * x + 0.7).sin() * (1.7 * y).cos() + 0.3 * (3.1 * (x - y)).sin() + 0.2 * (4.3 * x * y).cos()) as f32
+        }
+        let truth = Isometry3::from_parts(Translation3::new(0.01, 0.0, 0.0), rotation_xyz(0.02, 0.35, 0.0));
+        let mut a = aligner_with_previous(&render_textured(&Isometry3::identity(), aperiodic), PLANE_Z_M as f32);
+        a.set_current_image(&render_textured(&truth, aperiodic));
+        let (got, q) = a.align(&K, &Isometry3::identity(), None);
+        let (t_err, r_err) = errors(&got, &truth);
+        assert!(q.refined && t_err < 0.003 && r_err < 0.1, "error {:.1} mm {:.3}°, {q:?}", t_err * 1e3, r_err);
+    }
+
+    #[test]
+    fn the_prior_holds_the_motion_the_image_cannot_see() {
+        // vertical stripes: a vertical shift changes no pixel, so the image fixes the
+        // sideways motion and the prior the vertical one
+        fn stripes(x: f64, _y: f64) -> f32 {
+            (0.5 * (9.0 * x).sin() + 0.3 * (23.0 * x + 1.0).cos()) as f32
+        }
+        let truth = Isometry3::from_parts(Translation3::new(0.02, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.0));
+        let prior = Isometry3::from_parts(Translation3::new(0.0, 0.01, 0.0), rotation_xyz(0.0, 0.0, 0.0));
+        let mut a = aligner_with_previous(&render_textured(&Isometry3::identity(), stripes), PLANE_Z_M as f32);
+        a.set_current_image(&render_textured(&truth, stripes));
+        let (got, q) = a.align(&K, &Isometry3::identity(), Some(&prior));
+        let t = got.translation.vector;
+        assert!(q.refined, "{q:?}");
+        assert!((t.x - 0.02).abs() < 0.002 && (t.y - 0.01).abs() < 0.001, "got {t:?}, {q:?}");
     }
 
     #[test]
@@ -726,7 +883,7 @@ mod tests {
             (0..3 * W * H).map(|i| ((i / 3).wrapping_mul(2_654_435_761) % 1000) as f32 / 500.0 - 1.0).collect();
         a.set_current_image(&noise);
         let network = Isometry3::from_parts(Translation3::new(0.01, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.0));
-        let (got, q) = a.align(&K, &network, &Isometry3::identity());
+        let (got, q) = a.align(&K, &network, None);
         assert!(!q.refined, "{q:?}");
         assert!(q.inlier_share < MIN_INLIER_SHARE, "{q:?}");
         assert!(got.translation.vector.iter().all(|v| v.is_finite()));
@@ -738,7 +895,7 @@ mod tests {
         let network = Isometry3::from_parts(Translation3::new(0.01, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.01));
         let mut a = aligner_with_previous(&flat, PLANE_Z_M as f32);
         a.set_current_image(&flat);
-        let (got, q) = a.align(&K, &network, &Isometry3::identity());
+        let (got, q) = a.align(&K, &network, None);
         assert!(!q.refined && got.translation.vector.iter().all(|v| v.is_finite()), "{q:?}");
         assert!(errors(&got, &network).0 < 1e-9 || errors(&got, &Isometry3::identity()).0 < 1e-9);
     }
@@ -748,7 +905,7 @@ mod tests {
         let network = Isometry3::from_parts(Translation3::new(0.02, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.0));
         let mut a = aligner_with_previous(&render(&Isometry3::identity()), 0.0);
         a.set_current_image(&render(&network));
-        let (got, q) = a.align(&K, &network, &Isometry3::identity());
+        let (got, q) = a.align(&K, &network, None);
         assert!(!q.refined, "{q:?}");
         assert!(errors(&got, &network).0 < 1e-9, "{q:?}");
     }
@@ -803,7 +960,7 @@ mod tests {
         let mut a = DirectAligner::new(W, H);
         a.set_current_image(&render(&Isometry3::identity()));
         let network = Isometry3::from_parts(Translation3::new(0.02, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.0));
-        let (got, q) = a.align(&K, &network, &Isometry3::identity());
+        let (got, q) = a.align(&K, &network, None);
         assert_eq!((got, q.start), (network, AlignStart::None));
     }
 }

@@ -84,6 +84,9 @@ impl EngineConfig {
 /// 1–2 ms on the 2-core target against one (`latency --depth-threads 1|2`, docs/latency.md).
 /// Machines with one core get one (the engine never runs more threads than there are cores).
 pub const DEFAULT_DEPTH_THREADS: usize = abi::DFN_DEFAULT_DEPTH_THREADS as usize;
+/// The constant-velocity prior stretches the last motion over at most this many of its
+/// intervals (a frame interval that long means frames were dropped).
+const MAX_PRIOR_STRETCH: f64 = 4.0;
 
 /// Where [`Engine::process`] writes depth (metres, row-major). The caller owns the memory.
 #[derive(Debug)]
@@ -262,8 +265,10 @@ pub struct Engine {
     /// Pose refinement; None when switched off.
     aligner: Option<DirectAligner>,
     pass_through: Option<SamplePassThrough>,
-    /// `T_prev←cur` of the last accepted frame: the constant-velocity prior of the next one.
-    last_motion: Isometry3<f64>,
+    /// `T_prev←cur` of the last frame that had a previous one and the interval it spans (µs):
+    /// the constant-velocity prior of the next one (none after a first frame, a reset or a
+    /// time gap).
+    last_motion: Option<(Isometry3<f64>, u64)>,
     last_timestamp_us: Option<u64>,
     trajectory: Trajectory,
     seq: u64,
@@ -353,7 +358,7 @@ impl Engine {
             has_previous: false,
             aligner: config.refine_pose.then(|| DirectAligner::new(dw as usize, dh as usize)),
             pass_through: config.sample_pass_through.then(SamplePassThrough::new),
-            last_motion: Isometry3::identity(),
+            last_motion: None,
             last_timestamp_us: None,
             trajectory: Trajectory::new(config.world_from_first),
             seq: 0,
@@ -465,7 +470,7 @@ impl Engine {
     /// identity relative pose and chains from the current world pose.
     pub fn drop_previous_frame(&mut self) {
         self.has_previous = false;
-        self.last_motion = Isometry3::identity();
+        self.last_motion = None;
         if let Some(aligner) = self.aligner.as_mut() {
             aligner.forget_previous();
         }
@@ -532,7 +537,7 @@ impl Engine {
         let pass_through = self.depth_out(frame, out)?;
         // A frame that needed more than the fixed arena fails loudly (design §8).
         self.check_fixed_memory("a frame", overflows_before)?;
-        let world_from_current = self.commit(frame, &prev_from_current);
+        let world_from_current = self.commit(frame, &prev_from_current, admission.use_previous);
         graphs.threads.caller = caller.since();
         let end = Instant::now();
         Ok(FrameResult {
@@ -688,16 +693,25 @@ impl Engine {
         if let Some(aligner) = self.aligner.as_mut() {
             aligner.finish_current_pyramid();
         }
+        let prior = self.constant_velocity(frame.timestamp_us);
         if let (Some(aligner), true, Some(_)) = (self.aligner.as_mut(), admission.use_previous, pose) {
             if aligner.has_previous() {
                 let k = frame.intrinsics.scaled(frame.size(), self.metadata.depth_size);
-                (prev_from_current, quality) = aligner.align(&k, &network, &self.last_motion);
+                (prev_from_current, quality) = aligner.align(&k, &network, prior.as_ref());
                 if !quality.refined {
                     admission.flags |= FrameFlags::POSE_NOT_REFINED;
                 }
             }
         }
         (prev_from_current, quality)
+    }
+
+    /// The last motion at the same velocity over this frame's interval, stretched at most
+    /// [`MAX_PRIOR_STRETCH`] times (a few dropped frames; beyond, velocity is a guess).
+    fn constant_velocity(&self, timestamp_us: u64) -> Option<Isometry3<f64>> {
+        let ((motion, interval_us), previous_us) = (self.last_motion?, self.last_timestamp_us?);
+        let factor = timestamp_us.saturating_sub(previous_us) as f64 / interval_us.max(1) as f64;
+        Some(crate::pose::stretch_motion(&motion, factor.min(MAX_PRIOR_STRETCH)))
     }
 
     /// Phase 5: joins the depth worker.
@@ -751,11 +765,12 @@ impl Engine {
 
     /// Phase 7, the only one that changes the engine's state: this frame becomes the previous
     /// one, its motion the next prior, the trajectory grows. Returns `T_world←cur`.
-    fn commit(&mut self, frame: &Frame<'_>, prev_from_current: &Isometry3<f64>) -> Isometry3<f64> {
+    fn commit(&mut self, frame: &Frame<'_>, prev_from_current: &Isometry3<f64>, had_previous: bool) -> Isometry3<f64> {
         if let Some(aligner) = self.aligner.as_mut() {
             aligner.commit();
         }
-        self.last_motion = *prev_from_current;
+        let interval_us = self.last_timestamp_us.map(|previous_us| frame.timestamp_us.saturating_sub(previous_us));
+        self.last_motion = interval_us.filter(|_| had_previous).map(|us| (*prev_from_current, us));
         let world_from_current = self.trajectory.push(prev_from_current);
         std::mem::swap(&mut self.pose_current, &mut self.pose_previous);
         self.has_previous = true;

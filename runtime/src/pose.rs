@@ -24,6 +24,15 @@ pub fn rotation_xyz(rx: f64, ry: f64, rz: f64) -> UnitQuaternion<f64> {
         * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rz)
 }
 
+/// `motion` at the same velocity over `factor` times its interval: rotation angle and
+/// translation scaled alike (the constant-velocity prior across an uneven frame interval).
+pub fn stretch_motion(motion: &Isometry3<f64>, factor: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(motion.translation.vector * factor),
+        UnitQuaternion::from_scaled_axis(motion.rotation.scaled_axis() * factor),
+    )
+}
+
 /// The pose's 4×4 homogeneous matrix, row-major (`m[row*4 + col]`).
 pub fn to_row_major(pose: &Isometry3<f64>) -> [f64; 16] {
     // nalgebra stores column-major; the transpose's storage is the row-major order.

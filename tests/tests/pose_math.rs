@@ -3,7 +3,7 @@
 
 use std::f64::consts::FRAC_PI_2;
 
-use dfinenet_runtime::nalgebra::{Isometry3, Matrix4, Point3, Vector3};
+use dfinenet_runtime::nalgebra::{Isometry3, Matrix4, Point3, Translation3, UnitQuaternion, Vector3};
 use dfinenet_runtime::pose::{
     isometry_from_vec6, quaternion_xyzw, rotation_xyz, to_row_major, write_tum_line, Trajectory,
 };
@@ -133,5 +133,21 @@ fn chaining_matches_scipy_and_the_trajectory_accumulates_it() {
     for c in &v.cases {
         let p = iso(&c.vec6);
         assert_close(&to_row_major(&(p * p.inverse())), &to_row_major(&Isometry3::identity()), 1e-12, "T·T⁻¹");
+    }
+}
+
+#[test]
+fn a_motion_stretched_keeps_its_velocity() {
+    use dfinenet_runtime::pose::stretch_motion;
+    let turn = Isometry3::from_parts(Translation3::identity(), rotation_xyz(0.01, -0.02, 0.03));
+    let shift = Isometry3::from_parts(Translation3::new(0.01, -0.02, 0.005), UnitQuaternion::identity());
+    for m in [turn, shift] {
+        let twice = stretch_motion(&m, 2.0);
+        let composed = m * m;
+        assert!((twice.translation.vector - composed.translation.vector).norm() < 1e-12);
+        assert!(twice.rotation.angle_to(&composed.rotation) < 1e-12);
+        assert!(stretch_motion(&m, 0.0).translation.vector.norm() < 1e-15 && stretch_motion(&m, 0.0).rotation.angle() < 1e-15);
+        let same = stretch_motion(&m, 1.0);
+        assert!((same.translation.vector - m.translation.vector).norm() < 1e-15 && same.rotation.angle_to(&m.rotation) < 1e-12);
     }
 }
