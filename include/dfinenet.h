@@ -369,7 +369,7 @@ typedef struct dfn_pose_refine {
    */
   float cost;
   /**
-   * Share of warped pixels within the Huber threshold.
+   * Share of warped pixels whose residual is within 0.08 in normalised intensity (about 10 grey levels).
    */
   float inlier_share;
   /**

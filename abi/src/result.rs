@@ -78,7 +78,7 @@ pub struct dfn_pose_refine {
     pub iterations: u32,
     /// Mean Huber cost per warped pixel at the answer (normalised intensity; 0 when none warped).
     pub cost: f32,
-    /// Share of warped pixels within the Huber threshold.
+    /// Share of warped pixels whose residual is within 0.08 in normalised intensity (about 10 grey levels).
     pub inlier_share: f32,
     /// Share of the previous frame's pixels that warped into this image.
     pub warped_share: f32,

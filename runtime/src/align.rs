@@ -40,9 +40,17 @@ pub const ITERATIONS: [u32; LEVELS] = [4, 10, 6, 4];
 /// per 2×2 block (a regular grid) instead was up to 2.4× worse in rotation (corridor 0.007° →
 /// 0.017°) and 2.3× in translation on the simulated test room.
 const FINEST_CHECKERBOARD: bool = true;
-/// Huber threshold on the residual, in normalised intensity ((x/255 − 0.5)/0.5, so 2 units
-/// span black to white): about 10 grey levels.
-pub const HUBER: f32 = 0.08;
+/// Huber threshold of the cost and its weights, in normalised intensity ((x/255 − 0.5)/0.5,
+/// so 2 units span black to white): about 2.5 grey levels, nearly an absolute-value cost.
+/// Chosen on the training sequences (paper protocol, with the motion prior) for the lowest
+/// worst ratio to identity's translation error: 0.08 (10 grey levels) gave 5.35 mm on
+/// 7-Scenes train and 5.23 on the simulated street (0.72 of identity's), 0.04 gave 5.27 and
+/// 3.92, 0.02 gives 5.19 and 2.78 (0.64 and 0.38); the simulated rooms and corridors, far
+/// below every target, lose a little (hand-held corridor 0.49 → 0.82 mm).
+pub const HUBER: f32 = 0.02;
+/// A warped pixel is an inlier (for [`MIN_INLIER_SHARE`]) when its residual is within this:
+/// about 10 grey levels.
+pub const INLIER_RESIDUAL: f32 = 0.08;
 /// Reference pixels with a smaller intensity gradient (per pixel) carry no information on
 /// the motion and are skipped.
 const MIN_GRADIENT: f32 = 0.01;
@@ -56,7 +64,7 @@ const MIN_DEPTH_M: f32 = 0.05;
 /// The refined pose is kept only if at least this share of the reference pixels warps
 /// inside the current image.
 pub const MIN_WARPED_SHARE: f32 = 0.3;
-/// … and at least this share of the warped pixels ends within the Huber threshold: an image
+/// … and at least this share of the warped pixels ends within [`INLIER_RESIDUAL`]: an image
 /// unrelated to the previous one (a dropped stretch of frames, a camera switch) can still
 /// lower the cost by a spurious fit, but leaves few residuals small (a random image: under
 /// 0.25, the unit test). Real consecutive frames: median 0.84, 5th percentile 0.43, lowest
@@ -108,7 +116,7 @@ pub struct AlignQuality {
     /// Mean Huber cost per warped pixel on the finest level at the answer (0 when no pixel
     /// warped: see `warped_share`).
     pub cost: f32,
-    /// Share of warped pixels whose residual is within the Huber threshold.
+    /// Share of warped pixels whose residual is within [`INLIER_RESIDUAL`] (about 10 grey levels).
     pub inlier_share: f32,
     /// Share of reference pixels that warped inside the current image.
     pub warped_share: f32,
@@ -718,10 +726,10 @@ fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, norma
         let res = i_cur - i_prev;
         let abs = res.abs();
         warped += 1;
-        let inlier = abs <= HUBER;
-        inliers += usize::from(inlier);
+        inliers += usize::from(abs <= INLIER_RESIDUAL);
+        let quadratic = abs <= HUBER;
         if let Some(cost) = costs.get_mut(run) {
-            *cost = if inlier { 0.5 * res * res } else { HUBER * (abs - 0.5 * HUBER) };
+            *cost = if quadratic { 0.5 * res * res } else { HUBER * (abs - 0.5 * HUBER) };
         }
         run += 1;
         if run == CHUNK {
@@ -729,7 +737,7 @@ fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, norma
             run = 0;
         }
         if normal {
-            let weight = if inlier { 1.0 } else { HUBER / abs };
+            let weight = if quadratic { 1.0 } else { HUBER / abs };
             chunk.add(jac, weight, res);
             if chunk.count == CHUNK {
                 chunk.flush_into(&mut out);
