@@ -74,7 +74,8 @@ pub const MIN_INLIER_SHARE: f32 = 0.25;
 /// against the photometric term's information (its normal equations over the residual
 /// variance, which counts every pixel as independent: neighbours are not, so the figures are
 /// smaller than a true motion's change). Chosen on training sequences (paper protocol, four
-/// simulated 120-frame runs, a simulated street and 300 frames of 7-Scenes train): 0.5 mm
+/// simulated 120-frame runs, a simulated street and 300 frames of 7-Scenes train; with
+/// the Huber threshold at 0.08 then, before [`HUBER`] was chosen with the prior in): 0.5 mm
 /// lowered the translation error on every one against no prior (7-Scenes 5.58 → 5.35 mm,
 /// aerial room 2.67 → 2.40); 0.2 mm lowered 7-Scenes further (4.77) but doubled the
 /// translation error of the aerial room and shortened the street's path to 0.68 of its
@@ -338,7 +339,8 @@ impl DirectAligner {
         let mut cur_from_prev = best.2;
         for l in (0..coarsest).rev() {
             let (Some(level), Some(&iterations)) = (self.levels.get(l), ITERATIONS.get(l)) else { continue };
-            quality.iterations += gauss_newton(level, &level_intrinsics(k, l), &mut cur_from_prev, iterations, prior.as_ref());
+            quality.iterations +=
+                gauss_newton(level, &level_intrinsics(k, l), &mut cur_from_prev, iterations, prior.as_ref());
         }
         let Some(finest) = self.levels.first() else { return (*network, quality) };
         let kf = level_intrinsics(k, 0);
@@ -369,7 +371,13 @@ impl DirectAligner {
 
 /// Up to `iterations` Gauss–Newton steps on `level` (fewer on a negligible step or a
 /// singular system); returns how many ran.
-fn gauss_newton(level: &Level, k: &[f32; 4], cur_from_prev: &mut Isometry3<f64>, iterations: u32, prior: Option<&MotionPrior>) -> u32 {
+fn gauss_newton(
+    level: &Level,
+    k: &[f32; 4],
+    cur_from_prev: &mut Isometry3<f64>,
+    iterations: u32,
+    prior: Option<&MotionPrior>,
+) -> u32 {
     let mut ran = 0;
     for _ in 0..iterations {
         let mut n = accumulate(level, k, cur_from_prev, true);
@@ -857,7 +865,8 @@ mod tests {
         // rotation-only start; a low-frequency texture, since the plain one repeats every
         // 0.9 m, less than this turn sweeps over the plane
         fn aperiodic(x: f64, y: f64) -> f32 {
-            (0.5 * (2.3 * x + 0.7).sin() * (1.7 * y).cos() + 0.3 * (3.1 * (x - y)).sin() + 0.2 * (4.3 * x * y).cos()) as f32
+            (0.5 * (2.3 * x + 0.7).sin() * (1.7 * y).cos() + 0.3 * (3.1 * (x - y)).sin() + 0.2 * (4.3 * x * y).cos())
+                as f32
         }
         let truth = Isometry3::from_parts(Translation3::new(0.01, 0.0, 0.0), rotation_xyz(0.02, 0.35, 0.0));
         let mut a = aligner_with_previous(&render_textured(&Isometry3::identity(), aperiodic), PLANE_Z_M as f32);

@@ -146,8 +146,14 @@ fn a_motion_stretched_keeps_its_velocity() {
         let composed = m * m;
         assert!((twice.translation.vector - composed.translation.vector).norm() < 1e-12);
         assert!(twice.rotation.angle_to(&composed.rotation) < 1e-12);
-        assert!(stretch_motion(&m, 0.0).translation.vector.norm() < 1e-15 && stretch_motion(&m, 0.0).rotation.angle() < 1e-15);
+        assert!(
+            stretch_motion(&m, 0.0).translation.vector.norm() < 1e-15
+                && stretch_motion(&m, 0.0).rotation.angle() < 1e-15
+        );
         let same = stretch_motion(&m, 1.0);
-        assert!((same.translation.vector - m.translation.vector).norm() < 1e-15 && same.rotation.angle_to(&m.rotation) < 1e-12);
+        assert!(
+            (same.translation.vector - m.translation.vector).norm() < 1e-15
+                && same.rotation.angle_to(&m.rotation) < 1e-12
+        );
     }
 }
