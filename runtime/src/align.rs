@@ -42,7 +42,8 @@ pub const ITERATIONS: [u32; LEVELS] = [4, 10, 6, 4];
 const FINEST_CHECKERBOARD: bool = true;
 /// Huber threshold of the cost and its weights, in normalised intensity ((x/255 − 0.5)/0.5,
 /// so 2 units span black to white): about 2.5 grey levels, nearly an absolute-value cost.
-/// Chosen on the training sequences (paper protocol, with the motion prior) for the lowest
+/// Chosen on the training sequences (`scripts/pose-training-eval.sh`: paper protocol, with
+/// the motion prior) for the lowest
 /// worst ratio to identity's translation error: 0.08 (10 grey levels) gave 5.35 mm on
 /// 7-Scenes train and 5.23 on the simulated street (0.72 of identity's), 0.04 gave 5.27 and
 /// 3.92, 0.02 gives 5.19 and 2.78 (0.64 and 0.38); the simulated rooms and corridors, far
