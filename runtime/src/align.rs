@@ -15,8 +15,9 @@
 //!   term of the cost (Kerl et al. 2013), weighed against the photometric term by the
 //!   residual variance, so what the image cannot fix comes from the last motion.
 //! - **Answer**: the refined pose, unless it warps too few pixels or ends with a higher cost
-//!   (the prior's term included) than its start on the finest level; then the start is kept. Either way a quality figure
-//!   (cost, inlier share, warped share, iterations) comes with it.
+//!   (the prior's term included) than its start on the finest level; then the start is
+//!   kept. Either way a quality figure (cost, inlier share, warped share, iterations) comes
+//!   with it.
 //!
 //! Everything runs at the depth graph's input resolution and three halvings of it, on the
 //! grey of the RGB the depth graph already got. Every buffer is made once at engine build; a
@@ -43,11 +44,11 @@ const FINEST_CHECKERBOARD: bool = true;
 /// Huber threshold of the cost and its weights, in normalised intensity ((x/255 − 0.5)/0.5,
 /// so 2 units span black to white): about 2.5 grey levels, nearly an absolute-value cost.
 /// Chosen on the training sequences (`scripts/pose-training-eval.sh`: paper protocol, with
-/// the motion prior) for the lowest
-/// worst ratio to identity's translation error: 0.08 (10 grey levels) gave 5.35 mm on
-/// 7-Scenes train and 5.23 on the simulated street (0.72 of identity's), 0.04 gave 5.27 and
-/// 3.92, 0.02 gives 5.19 and 2.78 (0.64 and 0.38); the simulated rooms and corridors, far
-/// below every target, lose a little (hand-held corridor 0.49 → 0.82 mm).
+/// the motion prior) for the lowest worst ratio to identity's translation error: 0.08 (10
+/// grey levels) gave 5.35 mm on 7-Scenes train and 5.23 on the simulated street (0.72 of
+/// identity's), 0.04 gave 5.27 and 3.92, 0.02 gives 5.19 and 2.78 (0.64 and 0.38); the
+/// simulated rooms and corridors, far below every target, lose a little (hand-held corridor
+/// 0.49 → 0.82 mm).
 pub const HUBER: f32 = 0.02;
 /// A warped pixel is an inlier (for [`MIN_INLIER_SHARE`]) when its residual is within this:
 /// about 10 grey levels.
@@ -327,7 +328,7 @@ impl DirectAligner {
             for (start, prev_from_cur) in candidates.into_iter().flatten() {
                 let from = prev_from_cur.inverse();
                 let mut at = from;
-                quality.iterations += gauss_newton(level, &kc, &mut at, iterations, prior.as_ref());
+                quality.iterations += gauss_newton(level, &kc, &mut at, iterations, full_step(prior.as_ref()));
                 let n = accumulate(level, &kc, &at, false);
                 let cost = if n.warped * 4 >= level.used.max(1) { n.cost / n.warped as f64 } else { f64::INFINITY };
                 if cost < best.3 {
@@ -341,7 +342,7 @@ impl DirectAligner {
         for l in (0..coarsest).rev() {
             let (Some(level), Some(&iterations)) = (self.levels.get(l), ITERATIONS.get(l)) else { continue };
             quality.iterations +=
-                gauss_newton(level, &level_intrinsics(k, l), &mut cur_from_prev, iterations, prior.as_ref());
+                gauss_newton(level, &level_intrinsics(k, l), &mut cur_from_prev, iterations, full_step(prior.as_ref()));
         }
         let Some(finest) = self.levels.first() else { return (*network, quality) };
         let kf = level_intrinsics(k, 0);
@@ -370,55 +371,52 @@ impl DirectAligner {
     }
 }
 
-/// Up to `iterations` Gauss–Newton steps on `level` (fewer on a negligible step or a
+/// Up to `iterations` Gauss–Newton steps on `level`, each solved by `solve` from the
+/// photometric normal equations at the current estimate (fewer on a negligible step or a
 /// singular system); returns how many ran.
 fn gauss_newton(
     level: &Level,
     k: &[f32; 4],
     cur_from_prev: &mut Isometry3<f64>,
     iterations: u32,
-    prior: Option<&MotionPrior>,
+    solve: impl Fn(Normal, &Isometry3<f64>) -> Option<Vector6<f64>>,
 ) -> u32 {
-    let mut ran = 0;
-    for _ in 0..iterations {
-        let mut n = accumulate(level, k, cur_from_prev, true);
-        ran += 1;
-        if let Some(prior) = prior {
-            prior.add_to(&mut n, cur_from_prev);
-        }
-        let Some(step) = n.h.cholesky().map(|c| c.solve(&n.g)) else { break };
-        if !step.iter().all(|v| v.is_finite()) {
-            break;
-        }
+    for ran in 1..=iterations {
+        let n = accumulate(level, k, cur_from_prev, true);
+        let Some(step) = solve(n, cur_from_prev).filter(|s| s.iter().all(|v| v.is_finite())) else { return ran };
         // inverse compositional update: T ← T · exp(Δ)⁻¹
         *cur_from_prev *= exp_se3(&step).inverse();
         if step.norm() < NEGLIGIBLE_STEP {
-            break;
+            return ran;
         }
     }
-    ran
+    iterations
 }
 
-/// `T_prev←cur` of a pure rotation fitted on `level` from no motion: Gauss–Newton on the
-/// rotation block of the normal equations only. A fast turn moves the image further than a
-/// six-degree fit from no motion can follow on the coarsest level (it trades the turn for a
-/// sideways shift), a rotation-only fit has no such trade.
+/// The six-degree step, with the prior's term when there is a prior.
+fn full_step(prior: Option<&MotionPrior>) -> impl Fn(Normal, &Isometry3<f64>) -> Option<Vector6<f64>> + '_ {
+    move |mut n, cur_from_prev| {
+        if let Some(prior) = prior {
+            prior.add_to(&mut n, cur_from_prev);
+        }
+        n.h.cholesky().map(|c| c.solve(&n.g))
+    }
+}
+
+/// The step of the rotation alone: the rotation block of the normal equations.
+fn rotation_step(n: Normal, _: &Isometry3<f64>) -> Option<Vector6<f64>> {
+    let h = n.h.fixed_view::<3, 3>(3, 3).into_owned();
+    let g = n.g.fixed_rows::<3>(3).into_owned();
+    let w = h.cholesky()?.solve(&g);
+    Some(Vector6::new(0.0, 0.0, 0.0, w.x, w.y, w.z))
+}
+
+/// `T_prev←cur` of a pure rotation fitted on `level` from no motion. A fast turn moves the
+/// image further than a six-degree fit from no motion can follow on the coarsest level (it
+/// trades the turn for a sideways shift), a rotation-only fit has no such trade.
 fn rotation_from_identity(level: &Level, k: &[f32; 4]) -> Isometry3<f64> {
     let mut cur_from_prev = Isometry3::identity();
-    for _ in 0..ROTATION_START_ITERATIONS {
-        let n = accumulate(level, k, &cur_from_prev, true);
-        let h = n.h.fixed_view::<3, 3>(3, 3).into_owned();
-        let g = n.g.fixed_rows::<3>(3).into_owned();
-        let Some(w) = h.cholesky().map(|c| c.solve(&g)) else { break };
-        if !w.iter().all(|v| v.is_finite()) {
-            break;
-        }
-        let step = Vector6::new(0.0, 0.0, 0.0, w.x, w.y, w.z);
-        cur_from_prev *= exp_se3(&step).inverse();
-        if w.norm() < NEGLIGIBLE_STEP {
-            break;
-        }
-    }
+    gauss_newton(level, k, &mut cur_from_prev, ROTATION_START_ITERATIONS, rotation_step);
     cur_from_prev.inverse()
 }
 
