@@ -9,13 +9,15 @@
 # 640×480 by the on-the-fly sensor mix and reduced to the model's 320×240 by the runtime's own
 # block-mean rule; and the real sequences of split "train" (Kinect depth as supervision and as
 # the source of the corrupted input), drawn for --real-share of the pairs. The real sequences of
-# split "validation" are never read here. Five stages: 1200 steps; 900 more from its weights
+# split "validation" are never read here. Six stages: 1200 steps; 900 more from its weights
 # with a fresh optimiser (--init); then, from stage 2's exported graphs (--init-onnx, BatchNorm
 # frozen), STAGE3_STEPS more with the fill-ratio loss; then, from stage 3's graphs, STAGE4_STEPS
 # of configuration realtime-smooth (the smooth fill and the blend beside the pull-push fill;
 # the blend starts at 0, so it starts as stage 3); then, from stage 4's graphs, STAGE5_STEPS of
 # configuration realtime-gain (stage 4 followed by the sample gain, which has no weights: it
-# starts as stage 4 with the gain applied). Resumable: run it again to continue.
+# starts as stage 4 with the gain applied); then, from stage 5's graphs, STAGE6_STEPS of the
+# same configuration with the fill's coarse spread (a changed fill, no new weights) and wide
+# holes in the sensor mix. Resumable: run it again to continue.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/dfinenet-target}"
@@ -61,6 +63,14 @@ stage4_data="$stage3_data; stage 4 (realtime-smooth: smooth fill + blend) from t
   --reference-sequence "$work/data640/room_handheld_100" --training-data "$stage4_data"
 "$python" -m dfinenet_train.train "${data[@]}" --out "$work/run-gain" --config realtime-gain --init-onnx "$work/stage4" \
   --steps "${STAGE5_STEPS:-500}" --batch 8 --lr 1e-4 --threads 2 --resume
-"$python" -m dfinenet_train.export --checkpoint "$work/run-gain/last.pt" --out models/dfinenet-rt \
+stage5_data="$stage4_data; stage 5 (realtime-gain: the sample gain after the net) from the stage-4 graphs"
+[ -f "$work/stage5/depth.onnx" ] || "$python" -m dfinenet_train.export --checkpoint "$work/run-gain/last.pt" --out "$work/stage5" \
+  --reference-sequence "$work/data640/room_handheld_100" --training-data "$stage5_data"
+# the shipped graphs average the last three of its checkpoints kept 300 steps apart
+stage6_steps="${STAGE6_STEPS:-1800}"
+"$python" -m dfinenet_train.train "${data[@]}" --out "$work/run-spread" --config realtime-gain --init-onnx "$work/stage5" \
+  --steps "$stage6_steps" --keep-every 300 --batch 8 --lr 1e-4 --threads 2 --resume
+"$python" -m dfinenet_train.export --out models/dfinenet-rt \
+  --checkpoint "$work/run-spread/step_$((stage6_steps - 600)).pt" "$work/run-spread/step_$((stage6_steps - 300)).pt" "$work/run-spread/step_$stage6_steps.pt" \
   --reference-sequence "$work/data640/room_handheld_100" \
-  --training-data "$stage4_data; stage 5 (realtime-gain: the sample gain after the net) from the stage-4 graphs"
+  --training-data "$stage5_data; stage 6 (the fill's coarse spread over wide holes, wide holes in the sensor mix) from the stage-5 graphs"

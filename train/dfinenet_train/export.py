@@ -1,7 +1,9 @@
 """Export CLI: a checkpoint → the two ONNX graphs of the model contract (design §4).
 
-  python -m dfinenet_train.export --checkpoint RUN/last.pt --out models/NAME \
+  python -m dfinenet_train.export --checkpoint RUN/last.pt [RUN/step_N.pt ...] --out models/NAME \
       [--reference-sequence SEQ] [--training-data "text"]
+
+Several checkpoints of one run are exported as one model with their weights averaged.
 
 Writes NAME/depth.onnx and NAME/pose.onnx (opset 17, fixed shapes, BatchNorm folded into the
 convolutions, the explainability-mask decoder left out: the runtime needs only the pose),
@@ -29,7 +31,7 @@ from . import CONTRACT_VERSION, SPARSE_REDUCTION, sensors
 from .data import TumSequence, pose_input, resize_depth, resize_rgb8
 from .model import DFineNet
 from .onnx_passes import constant_resize_scales
-from .train import load_model
+from .train import load_averaged_model
 
 OPSET = 17
 DEPTH_FACTOR_U16 = 5000.0
@@ -166,13 +168,13 @@ def _reduction_case(seq: TumSequence, i: int, h: int, w: int, ref: Path, rng: np
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m dfinenet_train.export", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--checkpoint", required=True, nargs="+", help="one checkpoint, or several of one run to average (train.load_averaged_model)")
     ap.add_argument("--out", required=True, help="model folder: depth.onnx, pose.onnx, reference/")
     ap.add_argument("--training-data", default=None, help="dfinenet.training_data (default: the checkpoint's --data folders)")
     ap.add_argument("--reference-sequence", default=None, help="TUM-layout folder for the parity reference frames")
     ap.add_argument("--revision", default=None, help="dfinenet.git_revision (default: git rev-parse of train/)")
     a = ap.parse_args(argv)
-    model, ckpt = load_model(a.checkpoint)
+    model, ckpt = load_averaged_model(a.checkpoint)
     training = a.training_data or "; ".join(Path(p).name for p in ckpt["args"]["data"]) + f"; {ckpt['step']} steps, sensor {ckpt['args']['sensor']}"
     paths = export(model, Path(a.out), training, a.revision)
     print(f"wrote {paths[0]} and {paths[1]}")

@@ -4,7 +4,13 @@ Pull-push interpolation of a sparse map: *pull* builds a pyramid of (sum of dept
 samples) with 2×2 sums, *push* walks back down, keeping each level's own mean where it has
 samples and taking the coarser level's value where it has none. A pixel with a sample keeps
 its value exactly; a hole gets the mean of the samples in the smallest aligned block around
-it that has any; the coarsest level falls back to the mean of all samples.
+it that has any. A coarsest-level block without samples (a hole wider than 16 pixels at
+320×240: a stereo hole in a white wall, the space between 16-beam scan lines, most of the
+image under a few hundred visual-inertial points) takes the sample mean of its 3×3 coarse
+neighbourhood, grown one block per step for ``SPREAD_STEPS`` steps, so it gets the depth of
+the nearest region that has samples; only beyond that reach the mean of all samples. With the
+global mean there, the fill of such a hole was the depth of the whole image, and the net's
+answer in holes beyond 16 pixels was 2.5× worse than copying the nearest sample (model card).
 
 It is written with AvgPool, Div, Where and nearest ×2 upsampling only, so it is exported into
 the depth graph and runs in the runtime exactly as in training — one rule, no copy. Depth is
@@ -37,6 +43,11 @@ import torch.nn.functional as F
 
 # 240×320 → 15×20 after four halvings; the next level would have odd sizes
 DEFAULT_LEVELS = 4
+# steps of the coarsest level's 3×3 spread: 8 blocks reach 128 pixels at 320×240 (the band
+# above and below a 16-beam LiDAR's ±15°, or a white wall seen by stereo, is 3–5 blocks);
+# each step is 7 small graph nodes on 3×15×20 values: the eight cost about 0.1 ms of the depth
+# graph in tract (docs/latency.md)
+SPREAD_STEPS = 8
 _EPS = 1e-6
 
 
@@ -81,6 +92,21 @@ def sample_gain(depth: torch.Tensor, sparse: torch.Tensor, window: int = GAIN_WI
     return depth * (1.0 + g * local)
 
 
+def spread_coarse(total: torch.Tensor, count: torch.Tensor, steps: int = SPREAD_STEPS) -> tuple[torch.Tensor, torch.Tensor]:
+    """Blocks without samples (count 0) take the count-weighted mean of their 3×3
+    neighbourhood's filled blocks, `steps` times; blocks with samples keep theirs. A filled
+    block's count is its filled neighbours' mean count, so counts do not shrink as the
+    spread goes on (a neighbourhood sum would, by up to 9× a step, below float precision)."""
+    x = torch.cat([total, count, (count > 0).to(count.dtype)], 1)
+    for _ in range(steps):
+        # one 3-channel pool per step; dividing by the share of filled neighbours turns
+        # the pooled (total, count) into their mean over the filled ones, and the share into 1
+        pooled = F.avg_pool2d(x, 3, 1, 1)
+        spread = pooled / pooled[:, 2:3].clamp(min=_EPS)
+        x = torch.where(x[:, 2:3] > 0, x, spread)
+    return x[:, 0:1], x[:, 1:2]
+
+
 def pull_push(sparse: torch.Tensor, levels: int = DEFAULT_LEVELS) -> torch.Tensor:
     """Dense fill of `sparse` [B,1,H,W] (≤ 0 = missing); H and W divisible by 2**levels."""
     h, w = sparse.shape[-2:]
@@ -94,6 +120,7 @@ def pull_push(sparse: torch.Tensor, levels: int = DEFAULT_LEVELS) -> torch.Tenso
         total, count = F.avg_pool2d(total, 2), F.avg_pool2d(count, 2)
         pyramid.append((total, count))
     everywhere = total.sum((2, 3), keepdim=True) / count.sum((2, 3), keepdim=True).clamp(min=_EPS)
+    pyramid[-1] = spread_coarse(total, count)
     estimate = None
     for total, count in reversed(pyramid):
         coarser = everywhere if estimate is None else F.interpolate(estimate, scale_factor=2.0, mode="nearest")

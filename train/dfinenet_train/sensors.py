@@ -12,8 +12,12 @@ simulated one — with an explicit random generator, the way the sensor a user f
 - ``vio``: a few hundred points (150–1000) at image corners, as a visual-inertial odometry
   front end triangulates them, with 1–10 % depth noise;
 - ``mix``: one of those per call (the paper protocol a quarter of the time), with random
-  density and noise where the model has them, and 0–3 % gross outliers in a third of the
-  calls — robustness to the sensor actually fitted.
+  density and noise where the model has them, 0–3 % gross outliers in a third of the
+  calls, and in a quarter of the calls of the denser sensors one to three wide holes
+  (``wide_holes``: a white wall to stereo, a black or shiny surface to ToF and the
+  Kinect) — robustness to the sensor actually fitted. Real stereo on TUM fr1_xyz leaves 18 %
+  of the pixels more than 16 pixels from any sample; the simulated rooms' stereo a quarter
+  of that.
 The simulator's own stereo and ToF renderings come from a sequence's ``sparse_stereo`` /
 ``sparse_tof`` folders when present.
 """
@@ -165,6 +169,22 @@ def outliers(sparse: np.ndarray, rng: np.random.Generator, fraction: float) -> n
     return out.reshape(sparse.shape)
 
 
+def wide_holes(sparse: np.ndarray, rng: np.random.Generator, count: int = 0) -> np.ndarray:
+    """Removes the samples inside `count` (1–3 when 0) random ellipses whose semi-axes are
+    4–20 % of the image's larger side."""
+    h, w = sparse.shape
+    yy, xx = np.ogrid[:h, :w]
+    keep = np.ones(sparse.shape, bool)
+    for _ in range(count or int(rng.integers(1, 4))):
+        cy, cx = rng.uniform(0, h), rng.uniform(0, w)
+        ry, rx = rng.uniform(0.04, 0.2, 2) * max(h, w)
+        keep &= ((yy - cy) / ry) ** 2 + ((xx - cx) / rx) ** 2 > 1.0
+    return np.where(keep, sparse, 0.0).astype(np.float32)
+
+
+WIDE_HOLES_P = 0.25
+WIDE_HOLE_SENSORS = ("paper", "clean", "random", "tof", "stereo")
+
 MIX = (("paper", 0.25), ("clean", 0.08), ("random", 0.17), ("lidar", 0.12), ("tof", 0.12), ("stereo", 0.12), ("vio", 0.14))
 
 
@@ -177,6 +197,8 @@ def mix(depth: np.ndarray, k: np.ndarray, rng: np.random.Generator, rgb: np.ndar
         out = lidar(depth, k, int(rng.choice([16, 32, 64])), rng)
     else:
         out = apply(kind, depth, k, rng, rgb)
+    if kind in WIDE_HOLE_SENSORS and rng.random() < WIDE_HOLES_P:
+        out = wide_holes(out, rng)
     if rng.random() < 1.0 / 3.0:
         out = outliers(out, rng, rng.uniform(0.0, 0.03))
     return out

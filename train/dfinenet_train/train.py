@@ -61,6 +61,20 @@ def load_model(path: str | Path) -> tuple[DFineNet, dict]:
     return model, ckpt
 
 
+def load_averaged_model(paths: list[str | Path]) -> tuple[DFineNet, dict]:
+    """The model of several checkpoints of one run with their weights averaged (stochastic
+    weight averaging, Izmailov et al. 2018): with a constant learning rate the weights wander
+    around a minimum from checkpoint to checkpoint, and their mean lies nearer its centre.
+    Integer buffers (BatchNorm's batch count) come from the last; its dict is returned."""
+    model, ckpt = load_model(paths[-1])
+    if len(paths) == 1:
+        return model, ckpt
+    states = [torch.load(p, map_location="cpu", weights_only=False)["model"] for p in paths]
+    mean = {k: torch.stack([s[k] for s in states]).mean(0) if v.is_floating_point() else v for k, v in states[-1].items()}
+    model.load_state_dict(mean)
+    return model, ckpt
+
+
 def init_weights(model: DFineNet, state: dict) -> str:
     """Loads `state` into `model`; a weight whose input-channel count grew (a stem given a new
     input channel) keeps the old channels and starts the new ones at zero, so the net's
@@ -145,6 +159,8 @@ def train(args: argparse.Namespace) -> dict:
         if (step + 1) % args.checkpoint_every == 0:
             loss_file.flush()
             save_checkpoint(ckpt_path, model, opt, step + 1, rng_state, vars(args), now)
+        if args.keep_every and (step + 1) % args.keep_every == 0:
+            save_checkpoint(out / f"step_{step + 1}.pt", model, opt, step + 1, rng_state, vars(args), now)
     prefetch.shutdown(cancel_futures=True)
     loss_file.close()
     total = elapsed + time.perf_counter() - t0
@@ -176,6 +192,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--checkpoint-every", type=int, default=100)
+    ap.add_argument("--keep-every", type=int, default=0, help="also keep a copy of the checkpoint every this many steps (step_N.pt), to choose one afterwards")
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--init", default=None, help="start from this checkpoint's weights (fine-tuning)")
     ap.add_argument("--init-onnx", default=None, help="start from an exported model folder (depth.onnx, pose.onnx); BatchNorm frozen")

@@ -37,6 +37,16 @@ def test_pull_push_hole_takes_the_smallest_block_mean_around_it():
     assert fill[0, 0, 8, 0] == pytest.approx((2 + 4 + 8) / 3)  # nothing nearer: the global mean
 
 
+def test_pull_push_fills_a_wide_hole_from_the_nearest_samples_not_the_whole_image():
+    sparse = torch.zeros(1, 1, 240, 320)
+    sparse[0, 0, :16, :16], sparse[0, 0, :16, 304:] = 2.0, 10.0  # two patches, 288 pixels apart
+    fill = pull_push(sparse)
+    assert fill[0, 0, 0, 40] == pytest.approx(2.0)  # two coarse blocks from the near patch
+    assert fill[0, 0, 100, 300] == pytest.approx(10.0)
+    assert fill[0, 0, 0, 180] == pytest.approx(10.0)  # nearer the far patch
+    assert fill[0, 0, 0, 160] == pytest.approx(6.0)  # beyond the spread's reach: the global mean
+
+
 def test_pull_push_of_a_constant_is_that_constant_and_of_nothing_is_zero():
     sparse = torch.zeros(2, 1, 32, 48)
     sparse[0, 0, ::7, ::5] = 1.5
@@ -162,3 +172,13 @@ def test_every_sensor_gives_finite_positive_samples_of_the_scene(name):
         assert 150 <= has.sum() <= 1000
     if name in ("tof", "stereo"):
         assert has.mean() > 0.5 and not has[:, 299:302].all()  # dense, with a hole at the edge
+
+
+def test_wide_holes_remove_whole_regions_and_keep_the_rest_as_it_was():
+    rng = np.random.default_rng(3)
+    dense = np.full((480, 640), 2.0, np.float32)
+    cut = sensors.wide_holes(dense, rng, count=1)
+    gone = cut == 0
+    assert 0.0 < gone.mean() < 0.5 and np.array_equal(cut[~gone], dense[~gone])
+    ys, xs = np.nonzero(gone)
+    assert np.ptp(ys) >= 0.04 * 640 and np.ptp(xs) >= 0.04 * 640  # one region, not scattered pixels

@@ -6,11 +6,11 @@ import json
 from dfinenet_train import train
 
 
-def _run(seq, out, steps, resume=False):
+def _run(seq, out, steps, resume=False, extra=()):
     # the fixture sequence is 320×240; the pull-push fill needs sides divisible by 16
     args = ["--data", str(seq), "--out", str(out), "--steps", str(steps), "--batch", "2", "--sensor", "paper",
             "--depth-size", "240x320", "--pose-size", "120x160", "--lr", "1e-3", "--checkpoint-every", "10", "--quiet"]
-    return train.train(train.parser().parse_args(args + (["--resume"] if resume else [])))
+    return train.train(train.parser().parse_args(args + list(extra) + (["--resume"] if resume else [])))
 
 
 def test_twenty_steps_lower_the_loss(sim_sequence, tmp_path):
@@ -23,11 +23,12 @@ def test_twenty_steps_lower_the_loss(sim_sequence, tmp_path):
 
 
 def test_resume_continues_from_the_checkpoint(sim_sequence, tmp_path):
-    _run(sim_sequence, tmp_path, 10)
-    summary = _run(sim_sequence, tmp_path, 15, resume=True)
+    _run(sim_sequence, tmp_path, 10, extra=["--keep-every", "5"])
+    summary = _run(sim_sequence, tmp_path, 15, resume=True, extra=["--keep-every", "5"])
     rows = list(csv.DictReader((tmp_path / "losses.csv").open()))
     assert [int(r["step"]) for r in rows] == list(range(1, 16))
     assert len(summary["last_losses"]) == 5
+    assert sorted(p.name for p in tmp_path.glob("step_*.pt")) == ["step_10.pt", "step_15.pt", "step_5.pt"]
 
 
 def test_paper_configuration_takes_a_training_step():
@@ -52,3 +53,18 @@ def test_paper_configuration_takes_a_training_step():
     assert depth.shape == (b, 1, h, w) and pose.shape == (b, 6)
     assert all(torch.isfinite(torch.tensor(v)) for v in terms.values())
     assert all(p.grad is not None for p in model.pose_net.parameters())  # masks and pose both trained
+
+
+def test_averaged_checkpoints_hold_the_mean_of_their_weights(sim_sequence, tmp_path):
+    import torch
+
+    _run(sim_sequence, tmp_path, 10, extra=["--keep-every", "5"])
+    first = torch.load(tmp_path / "step_5.pt", weights_only=False)["model"]
+    last = torch.load(tmp_path / "step_10.pt", weights_only=False)["model"]
+    model, ckpt = train.load_averaged_model([tmp_path / "step_5.pt", tmp_path / "step_10.pt"])
+    assert ckpt["step"] == 10
+    averaged = model.state_dict()
+    moved = [k for k, v in first.items() if v.is_floating_point() and not torch.equal(v, last[k])]
+    assert moved, "ten steps changed no weight"
+    for k in moved:
+        assert torch.allclose(averaged[k], (first[k] + last[k]) / 2, atol=1e-7), k
