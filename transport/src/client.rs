@@ -418,7 +418,9 @@ impl Client {
     ///
     /// # Errors
     /// [`ClientError::Timeout`] (the frame was superseded by a newer one);
-    /// [`ClientError::ServiceGone`] (no service runs: it stopped or died);
+    /// [`ClientError::ServiceGone`] (no service runs: it stopped or died; telling the two apart
+    /// after a timeout cleans up dead nodes first, which can add up to 0.1 s where another
+    /// process is cleaning one too);
     /// [`ClientError::Interrupted`]; [`ClientError::Transport`].
     pub fn wait_result(&mut self, seq: u64, timeout: Duration) -> Result<ResultSample, ClientError> {
         let me = self.client_id;

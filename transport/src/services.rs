@@ -88,12 +88,20 @@ pub fn port_error<'a, E: core::fmt::Debug>(
     move |e| ServiceError { what, name: service.to_string(), detail: format!("{e:?}") }
 }
 
-/// Removes the stale resources (ports, monitor files) of every node whose process died;
-/// failures are logged, not returned: another process may be cleaning up the same node.
+/// How long [`remove_dead_nodes`] waits for another cleaner of the same dead node. iceoryx2
+/// lets one thread per process clean at a time (a process-wide flag, whichever node it is
+/// cleaning), and its non-blocking removal gives up at once when that flag is taken: a client
+/// then still counted the killed service's publisher and called a dead service a plain
+/// timeout (seen in CI with parallel tests in one process).
+const DEAD_NODE_CLEANUP_WAIT: core::time::Duration = core::time::Duration::from_millis(100);
+
+/// Removes the stale resources (ports, monitor files) of every node whose process died,
+/// waiting up to [`DEAD_NODE_CLEANUP_WAIT`] where another thread or process is cleaning one;
+/// failures are logged, not returned.
 pub fn remove_dead_nodes() {
     let listed = Node::<Ipc>::list(&Config::default(), |state| {
         if let NodeState::Dead(view) = state {
-            if let Err(e) = view.try_remove_stale_resources() {
+            if let Err(e) = view.blocking_remove_stale_resources(DEAD_NODE_CLEANUP_WAIT) {
                 log::info!("dfinenet transport: stale resources of a dead node not removed ({e:?})");
             }
         }
