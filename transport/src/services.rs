@@ -88,7 +88,7 @@ pub fn port_error<'a, E: core::fmt::Debug>(
     move |e| ServiceError { what, name: service.to_string(), detail: format!("{e:?}") }
 }
 
-/// How long [`remove_dead_nodes`] waits for another cleaner of the same dead node. iceoryx2
+/// How long [`remove_dead_nodes`] waits while another thread or process cleans up. iceoryx2
 /// lets one thread per process clean at a time (a process-wide flag, whichever node it is
 /// cleaning), and its non-blocking removal gives up at once when that flag is taken: a client
 /// then still counted the killed service's publisher and called a dead service a plain
@@ -96,7 +96,7 @@ pub fn port_error<'a, E: core::fmt::Debug>(
 const DEAD_NODE_CLEANUP_WAIT: core::time::Duration = core::time::Duration::from_millis(100);
 
 /// Removes the stale resources (ports, monitor files) of every node whose process died,
-/// waiting up to [`DEAD_NODE_CLEANUP_WAIT`] where another thread or process is cleaning one;
+/// waiting up to 0.1 s where another thread or process is cleaning one;
 /// failures are logged, not returned.
 pub fn remove_dead_nodes() {
     let listed = Node::<Ipc>::list(&Config::default(), |state| {
