@@ -350,7 +350,10 @@ impl SamplePassThrough {
             let spread = *d + both * n / (m + SPREAD_EPS);
             let sampled = *d + gain * (s - *d);
             let sampled = if with_averaged { sampled + averaged * n / (m + SPREAD_EPS) } else { sampled };
-            *d = if s > 0.0 { sampled } else { spread };
+            let corrected = if s > 0.0 { sampled } else { spread };
+            // a sample far nearer than the depth around it (a pole against the sky) can pull
+            // its neighbours below zero; the graph's floor holds, a NaN stays a NaN
+            *d = if corrected < MIN_DEPTH_M { MIN_DEPTH_M } else { corrected };
         }
     }
 }
@@ -678,6 +681,19 @@ mod tests {
         assert_eq!(run(&mut short, &samples, w as u32, h as u32).gain, 0.0);
         let mut wide = vec![3.0f32; 65 * 2];
         assert_eq!(run(&mut wide, &vec![3.0; 65 * 2], 65, 2).gain, 0.0);
+    }
+
+    #[test]
+    fn a_sample_far_nearer_than_its_surroundings_leaves_no_depth_below_the_floor() {
+        let (w, h) = (30, 30);
+        let (mut depth, mut samples) = accurate(w, h);
+        // the net far off at one sample's pixel: its residual, −48 m, is spread to neighbours at 2 m
+        depth[14 * w + 15] = 50.0;
+        samples[14 * w + 15] = 2.0;
+        let stats = run(&mut depth, &samples, w as u32, h as u32);
+        assert_eq!(stats.gain, 1.0);
+        assert_eq!(depth[14 * w + 16], MIN_DEPTH_M, "the neighbour is pulled to the floor");
+        assert!(depth.iter().all(|&d| d >= MIN_DEPTH_M), "{:?}", depth.iter().copied().fold(f32::INFINITY, f32::min));
     }
 
     #[test]

@@ -111,6 +111,7 @@ def apply(depth: np.ndarray, sparse: np.ndarray) -> tuple[np.ndarray, float, flo
         spread = depth + (g + a) * numerator / denominator
         at_samples = depth + g * (s - depth) + a * numerator / denominator if a > 0.0 else depth + g * (s - depth)
         out = np.where(valid, at_samples, spread).astype(np.float32)
+        out = np.where(out < np.float32(MIN_DEPTH_M), np.float32(MIN_DEPTH_M), out)  # the graph's floor; NaN stays
     if holes > 0.0:
         d2, nearest = nearest_sample(sparse)
         distance = np.sqrt(d2)

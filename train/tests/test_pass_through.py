@@ -104,3 +104,15 @@ def test_the_nearest_sample_map_is_the_exact_distance_within_reach():
         # the sample found lies at that distance (on a tie either may be the one taken)
         assert np.all(np.isin(nearest[within], sparse[sparse > 0]))
         assert np.all(np.isinf(d2[distance > pass_through.REACH * np.sqrt(2)]))
+
+
+def test_a_sample_far_nearer_than_its_surroundings_leaves_no_depth_below_the_floor():
+    """The runtime's test of the same name, same numbers."""
+    h, w = 30, 30
+    depth = np.full((h, w), 2.0, np.float32)
+    y, x = np.mgrid[0:h, 0:w]
+    samples = np.where((x % 3 == 0) & (y % 2 == 0), 2.02, 0.0).astype(np.float32)
+    depth[14, 15], samples[14, 15] = 50.0, 2.0
+    out, gain, _, _ = pass_through.apply(depth, samples)
+    assert gain == 1.0
+    assert out[14, 16] == np.float32(pass_through.MIN_DEPTH_M) and out.min() >= np.float32(pass_through.MIN_DEPTH_M)
