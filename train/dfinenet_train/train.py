@@ -69,7 +69,7 @@ def load_averaged_model(paths: list[str | Path]) -> tuple[DFineNet, dict]:
     model, ckpt = load_model(paths[-1])
     if len(paths) == 1:
         return model, ckpt
-    states = [torch.load(p, map_location="cpu", weights_only=False)["model"] for p in paths]
+    states = [torch.load(p, map_location="cpu", weights_only=False)["model"] for p in paths[:-1]] + [ckpt["model"]]
     mean = {k: torch.stack([s[k] for s in states]).mean(0) if v.is_floating_point() else v for k, v in states[-1].items()}
     model.load_state_dict(mean)
     return model, ckpt
