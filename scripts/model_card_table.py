@@ -45,13 +45,21 @@ def methods(names: list[str], inp: str) -> dict[str, dict[str, float]]:
         r = reports[f"{name}_{inp}"]
         for method, d in [(OURS, r["ours"]["depth"])] + [(n, d) for n, d in r["baselines"]]:
             table.setdefault(method, []).append(d)
-    return {m: {k: mean(d[k] for d in ds) for k in METRICS} | {"images": sum(d["images"] for d in ds)} for m, ds in table.items()}
+    return {m: {k: mean(d[k] for d in ds) for k in METRICS} | {"images": sum(d["images"] for d in ds), "edge_f1": edge_f1(ds)} for m, ds in table.items()}
+
+
+def edge_f1(ds: list[dict]) -> float | None:
+    """Mean depth-boundary F1 over the reports that have one (design §7; older reports and
+    ground truth without boundaries have none)."""
+    f1 = [d["boundary_f1"] for d in ds if d.get("boundary_f1") is not None]
+    return mean(f1) if f1 else None
 
 
 def table(ms: dict[str, dict[str, float]]) -> str:
-    lines = ["| method | RMSE (mm) | MAE (mm) | iRMSE (1/km) | iMAE (1/km) |", "|---|---:|---:|---:|---:|"]
+    lines = ["| method | RMSE (mm) | MAE (mm) | iRMSE (1/km) | iMAE (1/km) | edge F1 |", "|---|---:|---:|---:|---:|---:|"]
     for method, m in ms.items():
-        lines.append(f"| {method} | {m['rmse_mm']:.0f} | {m['mae_mm']:.0f} | {m['irmse_per_km']:.1f} | {m['imae_per_km']:.1f} |")
+        f1 = "–" if m["edge_f1"] is None else f"{m['edge_f1']:.3f}"
+        lines.append(f"| {method} | {m['rmse_mm']:.0f} | {m['mae_mm']:.0f} | {m['irmse_per_km']:.1f} | {m['imae_per_km']:.1f} | {f1} |")
     return "\n".join(lines)
 
 
@@ -81,8 +89,8 @@ for name in real:
 
 print(f"### Synthetic test split: {', '.join(indoor)} (640×480, TUM fr1 intrinsics)\n")
 print("**Depth per sensor, mean over the indoor test sequences: ours against the best classical baseline**\n")
-print("| sensor | frames | ours RMSE (mm) | best classical | its RMSE (mm) | ours / best | |")
-print("|---|---:|---:|---|---:|---:|---|")
+print("| sensor | frames | ours RMSE (mm) | best classical | its RMSE (mm) | ours / best | | ours edge F1 | best classical edge F1 |")
+print("|---|---:|---:|---|---:|---:|---|---:|---:|")
 for inp in LABELS:
     if not all(f"{s}_{inp}" in reports for s in indoor) or not indoor:
         continue
@@ -91,7 +99,9 @@ for inp in LABELS:
     best = min((m for m in ms if m != OURS), key=lambda m: ms[m]["rmse_mm"])
     ok = ours <= ms[best]["rmse_mm"]
     verdicts.append((f"synthetic {inp}: ours {ours:.0f} mm vs {best} {ms[best]['rmse_mm']:.0f} mm", ok))
-    print(f"| {LABELS[inp]} | {ms[OURS]['images']:.0f} | {ours:.0f} | {best} | {ms[best]['rmse_mm']:.0f} | {ours / ms[best]['rmse_mm']:.2f} | {'PASS' if ok else 'FAIL'} |")
+    f1 = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+    best_f1 = max((ms[m]["edge_f1"] for m in ms if m != OURS and ms[m]["edge_f1"] is not None), default=None)
+    print(f"| {LABELS[inp]} | {ms[OURS]['images']:.0f} | {ours:.0f} | {best} | {ms[best]['rmse_mm']:.0f} | {ours / ms[best]['rmse_mm']:.2f} | {'PASS' if ok else 'FAIL'} | {f1(ms[OURS]['edge_f1'])} | {f1(best_f1)} |")
 print()
 for inp in ("paper", "clean"):
     if indoor and all(f"{s}_{inp}" in reports for s in indoor):

@@ -82,7 +82,7 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
         let sparse = seq.sensor_depth(k, "paper")?;
         let ours_png = run_dir.join("depth").join(format!("{}.png", run::timestamp_name(f.timestamp_s)));
         let ours = dfinenet_sim::tum::read_depth(&ours_png, (cam.width, cam.height), summary.depth_factor)?;
-        let rmse = dfinenet_eval::depth::image_errors(&ours, &gt).map(|e| e.rmse_mm);
+        let errors = dfinenet_eval::depth::image_errors_2d(&ours, &gt, cam.width as usize);
         let path = args.out.join(format!("frame_{k:03}.png"));
         pictures::panel(
             &PanelInput {
@@ -97,7 +97,8 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
                 sparse: &sparse,
                 ours: &ours,
                 gt: &gt,
-                rmse_mm: rmse,
+                rmse_mm: errors.map(|e| e.rmse_mm),
+                edge_f1: errors.and_then(|e| e.boundaries).map(|b| b.f1),
             },
             &path,
         )?;

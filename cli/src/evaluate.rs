@@ -132,7 +132,11 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport, String> {
                     f.depth.display()
                 )
             })?;
-            ours.add_depth(&read_depth(path, (cam.width, cam.height), factor).map_err(|e| e.to_string())?, &gt);
+            ours.add_depth(
+                &read_depth(path, (cam.width, cam.height), factor).map_err(|e| e.to_string())?,
+                &gt,
+                cam.width as usize,
+            );
         }
         if let (true, Some(i)) = (args.baselines, &input) {
             let rgb = seq.rgb(k).map_err(|e| e.to_string())?;
@@ -140,7 +144,7 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport, String> {
             let s = Sparse { depth_m: &sparse, width: cam.width as usize, height: cam.height as usize };
             let outputs = [nearest_fill(s), knn_median(s, 5), ip_basic(s, 100.0)];
             for (mean, out) in base.iter_mut().zip(&outputs) {
-                if let Some(e) = dfinenet_eval::depth::image_errors(out, &gt) {
+                if let Some(e) = dfinenet_eval::depth::image_errors_2d(out, &gt, s.width) {
                     mean.add(&e);
                 }
             }

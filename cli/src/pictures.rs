@@ -108,6 +108,8 @@ pub struct PanelInput<'a> {
     pub ours: &'a [f32],
     pub gt: &'a [f32],
     pub rmse_mm: Option<f64>,
+    /// Depth-boundary F1 of `ours` (design §7), when the ground truth has boundaries.
+    pub edge_f1: Option<f64>,
 }
 
 pub fn panel(p: &PanelInput<'_>, path: &Path) -> Result<(), String> {
@@ -120,7 +122,11 @@ pub fn panel(p: &PanelInput<'_>, path: &Path) -> Result<(), String> {
         ("RGB".to_owned(), p.rgb.to_vec()),
         ("sparse input".to_owned(), colorize(p.sparse, max_m, true, p.w, p.h)),
         (
-            format!("DFineNet{}", p.rmse_mm.map(|r| format!("  RMSE {r:.0} mm")).unwrap_or_default()),
+            format!(
+                "DFineNet{}{}",
+                p.rmse_mm.map(|r| format!("  RMSE {r:.0} mm")).unwrap_or_default(),
+                p.edge_f1.map(|f| format!("  edge F1 {f:.2}")).unwrap_or_default()
+            ),
             colorize(p.ours, max_m, false, p.w, p.h),
         ),
         ("ground truth".to_owned(), colorize(p.gt, max_m, false, p.w, p.h)),

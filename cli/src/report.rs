@@ -12,6 +12,14 @@ pub struct DepthMetrics {
     pub irmse_per_km: f64,
     pub imae_per_km: f64,
     pub images: u64,
+    /// Depth-boundary F1, precision and recall (design §7), means over the images whose
+    /// ground truth has boundaries; `None` when none had.
+    #[serde(default)]
+    pub boundary_f1: Option<f64>,
+    #[serde(default)]
+    pub boundary_precision: Option<f64>,
+    #[serde(default)]
+    pub boundary_recall: Option<f64>,
 }
 
 impl From<depth::DepthErrors> for DepthMetrics {
@@ -22,6 +30,9 @@ impl From<depth::DepthErrors> for DepthMetrics {
             irmse_per_km: e.irmse_per_km,
             imae_per_km: e.imae_per_km,
             images: e.images,
+            boundary_f1: e.boundaries.map(|b| b.f1),
+            boundary_precision: e.boundaries.map(|b| b.precision),
+            boundary_recall: e.boundaries.map(|b| b.recall),
         }
     }
 }
@@ -152,9 +163,10 @@ pub struct Scorer {
 }
 
 impl Scorer {
-    /// One predicted depth map against its ground truth (no-op without valid ground truth).
-    pub fn add_depth(&mut self, pred_m: &[f32], gt_m: &[f32]) {
-        if let Some(e) = depth::image_errors(pred_m, gt_m) {
+    /// One predicted depth map against its ground truth, `width` pixels a row (no-op without
+    /// valid ground truth).
+    pub fn add_depth(&mut self, pred_m: &[f32], gt_m: &[f32], width: usize) {
+        if let Some(e) = depth::image_errors_2d(pred_m, gt_m, width) {
             self.depth.add(&e);
         }
     }
@@ -189,14 +201,18 @@ impl Scorer {
 /// A Markdown table row of depth metrics.
 pub fn depth_row(name: &str, d: &DepthMetrics) -> String {
     format!(
-        "| {name:<22} | {:>9.1} | {:>9.1} | {:>10.2} | {:>10.2} |",
-        d.rmse_mm, d.mae_mm, d.irmse_per_km, d.imae_per_km
+        "| {name:<22} | {:>9.1} | {:>9.1} | {:>10.2} | {:>10.2} | {:>7} |",
+        d.rmse_mm,
+        d.mae_mm,
+        d.irmse_per_km,
+        d.imae_per_km,
+        d.boundary_f1.map_or_else(|| "–".to_string(), |f| format!("{f:.3}"))
     )
 }
 
 /// Header of [`depth_row`] tables.
 pub const DEPTH_HEADER: &str =
-    "| depth                  | RMSE (mm) |  MAE (mm) | iRMSE 1/km |  iMAE 1/km |\n|---|---:|---:|---:|---:|";
+    "| depth                  | RMSE (mm) |  MAE (mm) | iRMSE 1/km |  iMAE 1/km | edge F1 |\n|---|---:|---:|---:|---:|---:|";
 
 /// A Markdown table row of pose metrics.
 pub fn pose_row(name: &str, p: &PoseMetrics) -> String {

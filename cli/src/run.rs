@@ -173,7 +173,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
             r.pass_through.median_residual
         );
         totals_ms.push(ms(t.total));
-        scores.add_depth(&sensor_depth, &gt);
+        scores.add_depth(&sensor_depth, &gt, w as usize);
         scores.add_pose(f.timestamp_s, r.world_from_current, f.world_from_cam);
         bar.inc(1);
     }

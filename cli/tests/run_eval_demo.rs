@@ -85,6 +85,15 @@ fn run_then_eval_round_trip() {
         assert!((x - y).abs() < 1e-6, "{key}: eval {x} vs run {y}");
     }
     assert_eq!(r["baselines"].as_array().unwrap().len(), 3);
+    // every depth row has its boundary score (a simulated room has depth steps), in [0, 1]
+    let rows = std::iter::once(&r["ours"]["depth"]).chain(r["baselines"].as_array().unwrap().iter().map(|b| &b[1]));
+    for d in rows {
+        for key in ["boundary_f1", "boundary_precision", "boundary_recall"] {
+            let v = d[key].as_f64().unwrap_or(f64::NAN);
+            assert!((0.0..=1.0).contains(&v), "{key} {v} in {d}");
+        }
+    }
+    assert!(text.contains("edge F1"), "{text}");
     // the baselines were fed the run's own input (read back from run.json)
     assert_eq!(r["sparse_input"], run["sparse_input"]);
 

@@ -1,4 +1,7 @@
-//! Depth metrics, KITTI depth-completion devkit convention.
+//! Depth metrics, KITTI depth-completion devkit convention, and the boundary score beside
+//! them.
+
+use crate::boundary::{image_boundaries, BoundaryScore};
 
 /// Errors of one image, or means over images.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -15,6 +18,9 @@ pub struct DepthErrors {
     pub pixels: u64,
     /// Images averaged (1 for one image).
     pub images: u64,
+    /// Depth-boundary score ([`crate::boundary`]): of the image when its size was given and
+    /// its ground truth has boundaries; for means, over the images that had one.
+    pub boundaries: Option<BoundaryScore>,
 }
 
 /// Predictions below this are raised to it for the inverse metrics (1/0 is undefined);
@@ -49,14 +55,22 @@ pub fn image_errors(pred_m: &[f32], gt_m: &[f32]) -> Option<DepthErrors> {
             imae_per_km: iae / k,
             pixels: n,
             images: 1,
+            boundaries: None,
         }
     })
+}
+
+/// [`image_errors`] with the boundary score of the image, `width` pixels a row.
+pub fn image_errors_2d(pred_m: &[f32], gt_m: &[f32], width: usize) -> Option<DepthErrors> {
+    image_errors(pred_m, gt_m).map(|e| DepthErrors { boundaries: image_boundaries(pred_m, gt_m, width), ..e })
 }
 
 /// Running mean over images (each image weighs the same, as in the devkit).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct DepthMean {
     sum: DepthErrors,
+    boundary_sum: BoundaryScore,
+    boundary_images: u64,
 }
 
 impl DepthMean {
@@ -68,6 +82,12 @@ impl DepthMean {
         self.sum.imae_per_km += e.imae_per_km;
         self.sum.pixels += e.pixels;
         self.sum.images += 1;
+        if let Some(b) = e.boundaries {
+            self.boundary_sum.precision += b.precision;
+            self.boundary_sum.recall += b.recall;
+            self.boundary_sum.f1 += b.f1;
+            self.boundary_images += 1;
+        }
     }
 
     /// The means so far (`None` before any image).
@@ -78,6 +98,14 @@ impl DepthMean {
             mae_mm: self.sum.mae_mm / k,
             irmse_per_km: self.sum.irmse_per_km / k,
             imae_per_km: self.sum.imae_per_km / k,
+            boundaries: (self.boundary_images > 0).then(|| {
+                let b = self.boundary_images as f64;
+                BoundaryScore {
+                    precision: self.boundary_sum.precision / b,
+                    recall: self.boundary_sum.recall / b,
+                    f1: self.boundary_sum.f1 / b,
+                }
+            }),
             ..self.sum
         })
     }
@@ -112,5 +140,22 @@ mod tests {
         let mean = m.mean().unwrap();
         assert!((mean.mae_mm - 200.0).abs() < 1e-3);
         assert_eq!((mean.images, mean.pixels), (2, 4));
+        assert!(mean.boundaries.is_none(), "no image had a boundary score");
+    }
+
+    #[test]
+    fn boundary_scores_average_over_the_images_that_have_one() {
+        // 4×2 images: a 2 m | 4 m step scored against itself (F1 1) and against a flat map
+        // (F1 0); a third image without any step has no boundary score
+        let gt = [2.0f32, 2.0, 4.0, 4.0, 2.0, 2.0, 4.0, 4.0];
+        let mut m = DepthMean::default();
+        m.add(&image_errors_2d(&gt, &gt, 4).unwrap());
+        m.add(&image_errors_2d(&[3.0; 8], &gt, 4).unwrap());
+        let flat = image_errors_2d(&[3.0; 8], &[3.0; 8], 4).unwrap();
+        assert!(flat.boundaries.is_none());
+        m.add(&flat);
+        let mean = m.mean().unwrap();
+        assert_eq!(mean.images, 3);
+        assert!((mean.boundaries.unwrap().f1 - 0.5).abs() < 1e-12, "{mean:?}");
     }
 }
