@@ -25,6 +25,13 @@ additions ρ·L_rel + φ·L_fill with ρ = φ = 1.0.
   a small fill error, so every millimetre the net adds there costs as much as a decimetre
   where the input is noisy. The denominator is floored at 2 cm so an almost exact fill does
   not blow the term up.
+- L_grad (not in the paper; weight 0 unless a stage sets it, ``--loss-weight gradient=…``):
+  multi-scale gradient matching of log depth (Li & Snavely, MegaDepth 2018) — the L1 of the
+  horizontal and vertical differences of log(pred) − log(gt) between valid neighbours, at
+  full, 1/2, 1/4 and 1/8 resolution (subsampled). A step the ground truth has and the
+  prediction blurs leaves a difference at every scale, so the term asks for depth edges
+  where the per-pixel terms, which a blur costs only on the few pixels beside the step,
+  barely do; it is scale-invariant, so near and far edges count alike.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ from .fill import pull_push
 from .geometry import invert_rigid, inverse_warp, scale_intrinsics
 
 SCALES = 4
-WEIGHTS = {"supervised": 1.0, "relative": 1.0, "vs_fill": 1.0, "photometric": 0.1, "smoothness": 0.1, "mask": 0.2}
+WEIGHTS = {"supervised": 1.0, "relative": 1.0, "vs_fill": 1.0, "gradient": 0.0, "photometric": 0.1, "smoothness": 0.1, "mask": 0.2}
 FILL_RMSE_FLOOR_M = 0.02
 TERMS = tuple(WEIGHTS)
 
@@ -74,6 +81,24 @@ def fill_ratio_loss(pred: torch.Tensor, gt: torch.Tensor, sparse: torch.Tensor) 
         fill_rmse = (((fill - g) ** 2 * valid).sum((1, 2, 3)) / n.clamp(min=1)).sqrt().clamp(min=FILL_RMSE_FLOOR_M)
     rmse = (((pred - g) ** 2 * valid).sum((1, 2, 3)) / n.clamp(min=1) + 1e-12).sqrt()
     return (rmse / fill_rmse)[keep].mean()
+
+
+def gradient_loss(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+    """Mean over scales of the L1 of the neighbour differences of log(pred) − log(gt), on
+    pairs whose two ground-truth pixels are valid; 0 without any such pair."""
+    valid = torch.isfinite(gt) & (gt > 0)
+    log_ratio = torch.where(valid, torch.log(pred.clamp(min=1e-3)) - torch.log(torch.where(valid, gt, torch.ones_like(gt))), torch.zeros_like(pred))
+    total = pred.sum() * 0.0
+    for s in range(SCALES):
+        r, v = _subsample(log_ratio, s), _subsample(valid, s)
+        for dr, dv in (
+            (r[..., :, 1:] - r[..., :, :-1], v[..., :, 1:] & v[..., :, :-1]),
+            (r[..., 1:, :] - r[..., :-1, :], v[..., 1:, :] & v[..., :-1, :]),
+        ):
+            n = dv.sum()
+            if int(n) > 0:
+                total = total + (dr.abs() * dv).sum() / n
+    return total / SCALES
 
 
 def second_order_smoothness(depth: torch.Tensor) -> torch.Tensor:
@@ -180,6 +205,7 @@ def total_loss(
         "supervised": 0.5 * (supervised_loss(depth_prev, gt_prev) + supervised_loss(depth_cur, gt_cur)),
         "relative": 0.5 * (relative_loss(depth_prev, gt_prev) + relative_loss(depth_cur, gt_cur)),
         "vs_fill": 0.5 * (fill_ratio_loss(depth_prev, gt_prev, pair.sparse_prev) + fill_ratio_loss(depth_cur, gt_cur, pair.sparse_cur)),
+        "gradient": 0.5 * (gradient_loss(depth_prev, gt_prev) + gradient_loss(depth_cur, gt_cur)),
         "photometric": photometric_loss(pair, depth_prev, depth_cur, prev_from_cur, masks),
         "smoothness": smoothness_loss([depth_prev, depth_cur]),
         "mask": mask_regularisation(masks),

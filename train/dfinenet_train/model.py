@@ -20,6 +20,7 @@ class DFineNet(nn.Module):
         self.pose_size = tuple(pose_size or default_pose)
         self.input_scale = input_scale
         self.frozen_batchnorm = False
+        self.loss_weights = dict(losses.WEIGHTS)  # a training stage may change them (train.py --loss-weight)
 
     def freeze_batchnorm(self) -> "DFineNet":
         """Keeps every BatchNorm in inference mode, also under ``train()``: its running
@@ -47,5 +48,5 @@ class DFineNet(nn.Module):
         depth_prev, depth_cur = d[:b], d[b:]
         pose, masks = self.pose_net(pose_input(batch["rgb_cur"], batch["rgb_prev"], *self.pose_size))
         pair = losses.PairInputs(batch["rgb_prev"], batch["rgb_cur"], batch["sparse_prev"], batch["sparse_cur"], batch["k"])
-        loss, terms = losses.total_loss(pair, depth_prev, depth_cur, batch["gt_prev"], batch["gt_cur"], pose_vec_to_matrix(pose), masks)
+        loss, terms = losses.total_loss(pair, depth_prev, depth_cur, batch["gt_prev"], batch["gt_cur"], pose_vec_to_matrix(pose), masks, self.loss_weights)
         return loss, terms, depth_cur, pose

@@ -22,7 +22,7 @@ import torch
 from tqdm import tqdm
 
 from .data import PairSampler, TumSequence, load_sequence
-from .losses import TERMS
+from .losses import TERMS, WEIGHTS
 from .model import DFineNet
 from .nets import RESOLUTIONS
 from .onnx_init import load_onnx_weights
@@ -107,6 +107,8 @@ def train(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     model = DFineNet(args.config, args.input_scale, args.depth_size, args.pose_size)
+    model.loss_weights.update(args.loss_weight or {})
+    log.info("loss weights: %s", ", ".join(f"{k} {v:g}" for k, v in model.loss_weights.items()))
     h, w = model.depth_size
     sim = [load_sequence(TumSequence.open(p), h, w) for p in args.data]
     real = [load_sequence(TumSequence.open(p), h, w) for p in args.real]
@@ -170,6 +172,20 @@ def train(args: argparse.Namespace) -> dict:
     return summary
 
 
+def loss_weight(s: str) -> tuple[str, float]:
+    """NAME=VALUE, NAME one of the loss terms (losses.WEIGHTS)."""
+    name, sep, value = s.partition("=")
+    if not sep or name not in WEIGHTS:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE with NAME one of {', '.join(WEIGHTS)}, got {s!r}")
+    try:
+        w = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r}: {value!r} is not a number") from None
+    if not (w >= 0.0 and w < float("inf")):
+        raise argparse.ArgumentTypeError(f"{s!r}: a loss weight is a finite number ≥ 0")
+    return name, w
+
+
 def size(s: str) -> tuple[int, int]:
     h, w = s.lower().split("x")
     return int(h), int(w)
@@ -196,6 +212,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--init", default=None, help="start from this checkpoint's weights (fine-tuning)")
     ap.add_argument("--init-onnx", default=None, help="start from an exported model folder (depth.onnx, pose.onnx); BatchNorm frozen")
+    ap.add_argument("--loss-weight", type=loss_weight, action="append", metavar="NAME=VALUE", help="a loss term's weight instead of losses.WEIGHTS' (repeatable)")
     ap.add_argument("--quiet", action="store_true")
     return ap
 

@@ -97,3 +97,29 @@ def test_fill_ratio_is_one_for_the_fill_zero_for_the_truth_and_counts_every_imag
     # an image without any valid ground truth is left out, not a NaN
     empty = torch.cat([gt, torch.zeros_like(gt)])
     assert torch.isfinite(losses.fill_ratio_loss(fill, empty, sparse))
+
+
+def test_gradient_loss_is_zero_for_the_truth_at_any_scale_and_grows_with_a_blurred_edge(clean_sim_sequence):
+    _, _, gt, _ = _pair(clean_sim_sequence)
+    assert float(losses.gradient_loss(gt.clamp(min=0.05), gt)) < 1e-6
+    assert float(losses.gradient_loss(gt.clamp(min=0.05) * 1.7, gt)) < 1e-5, "scale-invariant"
+    blurred = [torch.nn.functional.avg_pool2d(gt.clamp(min=0.05), k, 1, k // 2, count_include_pad=False) for k in (3, 7, 15)]
+    costs = [float(losses.gradient_loss(b, gt)) for b in blurred]
+    assert 0.0 < costs[0] < costs[1] < costs[2], costs
+    # missing ground truth does not count, whatever is predicted there
+    holes = gt.clone()
+    holes[..., 100:140, 100:180] = 0.0
+    noisy = gt.clamp(min=0.05).clone()
+    noisy[..., 100:140, 100:180] = torch.rand_like(noisy[..., 100:140, 100:180]) * 10 + 0.1
+    assert float(losses.gradient_loss(noisy, holes)) < 1e-6
+    assert float(losses.gradient_loss(noisy, torch.zeros_like(gt))) == 0.0
+
+
+def test_loss_weights_come_from_the_command_line():
+    from dfinenet_train.train import loss_weight, parser
+
+    args = parser().parse_args(["--data", "x", "--out", "y", "--loss-weight", "gradient=0.5", "--loss-weight", "smoothness=0"])
+    assert dict(args.loss_weight) == {"gradient": 0.5, "smoothness": 0.0}
+    for bad in ("gradient", "nope=1", "gradient=x", "gradient=-1", "gradient=nan", "gradient=inf"):
+        with pytest.raises(Exception):
+            loss_weight(bad)
