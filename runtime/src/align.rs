@@ -25,6 +25,7 @@
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
+use crate::cpu::avx2_available;
 use crate::frame::{is_valid_metres, Intrinsics, SparseDepth};
 
 /// Pyramid levels: the depth input resolution and three halvings (320×240 → … → 40×30). The
@@ -632,129 +633,169 @@ fn prepare_reference(level: &mut Level, k: &[f32; 4], checkerboard: bool) {
     level.used = used;
 }
 
-/// Bilinear sample of `img` (w×h) at (u, v); None outside.
-fn bilinear(img: &[f32], w: usize, h: usize, u: f32, v: f32) -> Option<f32> {
-    if !(u >= 0.0 && v >= 0.0 && u < (w - 1) as f32 && v < (h - 1) as f32) {
-        return None;
-    }
-    let (x0, y0) = (u as usize, v as usize);
-    let (fx, fy) = (u - x0 as f32, v - y0 as f32);
-    let i = y0 * w + x0;
-    let (&[a, b], &[c, d]) = (img.get(i..i + 2)?, img.get(i + w..i + w + 2)?) else { return None };
-    let top = a + (b - a) * fx;
-    let bottom = c + (d - c) * fx;
-    Some(top + (bottom - top) * fy)
+/// Reference pixels warped together: the loops over a block's lanes have no branch (a pixel
+/// that warps outside the image or behind the camera gets weight 0, its lookup clamped into
+/// the image), so they vectorise — 8 lanes in the AVX2 build, two SSE2 halves otherwise —
+/// where a loop with an exit per pixel ran one pixel at a time.
+const LANES: usize = 8;
+
+/// Blocks of [`LANES`] pixels summed per lane in f32 before the sums join the f64 totals:
+/// short f32 sums keep the precision the step needs (32 pixels a lane per flush).
+const BLOCKS_PER_FLUSH: usize = 32;
+
+/// Per-lane sums of a run of blocks: JᵀWJ (lower triangle, row by row), JᵀWr and the cost.
+struct LaneSums {
+    h: [[f32; LANES]; 21],
+    g: [[f32; LANES]; 6],
+    cost: [f32; LANES],
+    blocks: usize,
 }
 
-/// Reference pixels summed in f32 before their sum joins the f64 totals: short f32 sums
-/// keep the precision the step needs, and the per-pixel update stays in vector registers
-/// (the f64 rank-1 update of a `Matrix6` per pixel was most of the refinement's time).
-const CHUNK: usize = 256;
-
-/// JᵀWJ (lower triangle, row by row) and JᵀWr of a run of pixels, in f32.
-#[derive(Default)]
-struct ChunkSums {
-    h: [f32; 21],
-    g: [f32; 6],
-    count: usize,
-}
-
-impl ChunkSums {
-    #[inline(always)]
-    fn add(&mut self, jac: &[f32; 6], weight: f32, res: f32) {
-        let wj = jac.map(|v| v * weight);
-        let mut h = self.h.iter_mut();
-        for (a, wa) in wj.iter().enumerate() {
-            // the bounded iterator first: zip stops on it without taking a slot of the next row
-            for (jb, slot) in jac.iter().take(a + 1).zip(h.by_ref()) {
-                *slot += wa * jb;
-            }
-        }
-        for (g, wa) in self.g.iter_mut().zip(&wj) {
-            *g += wa * res;
-        }
-        self.count += 1;
-    }
+impl LaneSums {
+    const ZERO: Self = Self { h: [[0.0; LANES]; 21], g: [[0.0; LANES]; 6], cost: [0.0; LANES], blocks: 0 };
 
     fn flush_into(&mut self, out: &mut Normal) {
+        let lanes = |v: &[f32; LANES]| v.iter().map(|x| f64::from(*x)).sum::<f64>();
         let mut h = self.h.iter();
         for a in 0..6 {
             for b in 0..=a {
                 if let (Some(v), Some(dst)) = (h.next(), out.h.get_mut((a, b))) {
-                    *dst += f64::from(*v);
+                    *dst += lanes(v);
                 }
             }
         }
         for (dst, v) in out.g.iter_mut().zip(&self.g) {
-            *dst += f64::from(*v);
+            *dst += lanes(v);
         }
-        *self = Self::default();
+        out.cost += lanes(&self.cost);
+        *self = Self::ZERO;
     }
-}
-
-/// The sum of `values` in eight interleaved partial sums (which vectorise), then in f64.
-fn lane_sum(values: &[f32]) -> f64 {
-    let mut lanes = [0.0f32; 8];
-    let chunks = values.chunks_exact(8);
-    let tail: f32 = chunks.remainder().iter().sum();
-    for chunk in chunks {
-        for (lane, v) in lanes.iter_mut().zip(chunk) {
-            *lane += v;
-        }
-    }
-    lanes.iter().map(|v| f64::from(*v)).sum::<f64>() + f64::from(tail)
 }
 
 /// Warps every reference pixel with `cur_from_prev`; sums the Huber cost and, when
-/// `normal`, the weighted normal equations. Each warped pixel's cost is stored in a run of
-/// `CHUNK` and the run summed at its end (`lane_sum`), so no pixel waits on the previous
-/// one's addition.
+/// `normal`, the weighted normal equations.
 fn accumulate(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, normal: bool) -> Normal {
+    accumulate_with(level, k, cur_from_prev, normal, avx2_available())
+}
+
+fn accumulate_with(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, normal: bool, avx2: bool) -> Normal {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: `avx2` is true only where the CPU reports AVX2 (`avx2_available`).
+        return unsafe { accumulate_avx2(level, k, cur_from_prev, normal) };
+    }
+    let _ = avx2;
+    accumulate_lanes(level, k, cur_from_prev, normal)
+}
+
+/// [`accumulate_lanes`] compiled for AVX2 (no FMA: the same operations, so the same values as
+/// the SSE2 build, a test).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn accumulate_avx2(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, normal: bool) -> Normal {
+    accumulate_lanes(level, k, cur_from_prev, normal)
+}
+
+#[inline(always)]
+#[allow(clippy::indexing_slicing)] // lane indices run over 0..LANES of [_; LANES] arrays; `n` is the shortest buffer's length
+fn accumulate_lanes(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>, normal: bool) -> Normal {
     let [fx, fy, cx, cy] = *k;
-    let m = cur_from_prev.rotation.to_rotation_matrix().matrix().map(|v| v as f32);
+    let r = cur_from_prev.rotation.to_rotation_matrix().matrix().map(|v| v as f32);
     let t = cur_from_prev.translation.vector.map(|v| v as f32);
     let mut out = Normal::default();
-    let mut chunk = ChunkSums::default();
-    let (mut warped, mut inliers, mut run) = (0usize, 0usize, 0usize);
-    let mut costs = [0.0f32; CHUNK];
-    let refs = level.points.iter().zip(&level.intensity).zip(&level.jacobian).take(level.used);
-    for ((p, i_prev), jac) in refs {
-        let x = m.m11 * p[0] + m.m12 * p[1] + m.m13 * p[2] + t.x;
-        let y = m.m21 * p[0] + m.m22 * p[1] + m.m23 * p[2] + t.y;
-        let z = m.m31 * p[0] + m.m32 * p[1] + m.m33 * p[2] + t.z;
-        if z < MIN_DEPTH_M {
-            continue;
+    let (w, h) = (level.width, level.height);
+    if w < 2 || h < 2 {
+        return out;
+    }
+    let (u_end, v_end) = ((w - 1) as f32, (h - 1) as f32);
+    let n = level.used.min(level.points.len()).min(level.intensity.len()).min(level.jacobian.len());
+    let blocks =
+        level.points[..n].chunks(LANES).zip(level.intensity[..n].chunks(LANES)).zip(level.jacobian[..n].chunks(LANES));
+    let mut sums = LaneSums::ZERO;
+    let (mut warped, mut inliers) = (0usize, 0usize);
+    for ((points, intensity), jacobian) in blocks {
+        // the block as lanes; lanes past the end of the last block stay empty (weight 0)
+        let mut p = [[0.0f32; LANES]; 3];
+        let mut i_prev = [0.0f32; LANES];
+        let mut present = [0.0f32; LANES];
+        let mut jac = [[0.0f32; LANES]; 6];
+        for (l, ((point, i), j)) in points.iter().zip(intensity).zip(jacobian).enumerate() {
+            for (c, v) in point.iter().enumerate() {
+                p[c][l] = *v;
+            }
+            for (c, v) in j.iter().enumerate() {
+                jac[c][l] = *v;
+            }
+            i_prev[l] = *i;
+            present[l] = 1.0;
         }
-        let inv_z = 1.0 / z;
-        let Some(i_cur) = bilinear(&level.current, level.width, level.height, fx * x * inv_z + cx, fy * y * inv_z + cy)
-        else {
-            continue;
-        };
-        let res = i_cur - i_prev;
-        let abs = res.abs();
-        warped += 1;
-        inliers += usize::from(abs <= INLIER_RESIDUAL);
-        let quadratic = abs <= HUBER;
-        if let Some(cost) = costs.get_mut(run) {
-            *cost = if quadratic { 0.5 * res * res } else { HUBER * (abs - 0.5 * HUBER) };
+        // warp and project; `inside` is 1 for a pixel that lands inside the image
+        let mut u = [0.0f32; LANES];
+        let mut v = [0.0f32; LANES];
+        let mut inside = [0.0f32; LANES];
+        for l in 0..LANES {
+            let x = r.m11 * p[0][l] + r.m12 * p[1][l] + r.m13 * p[2][l] + t.x;
+            let y = r.m21 * p[0][l] + r.m22 * p[1][l] + r.m23 * p[2][l] + t.y;
+            let z = r.m31 * p[0][l] + r.m32 * p[1][l] + r.m33 * p[2][l] + t.z;
+            let inv_z = 1.0 / z.max(MIN_DEPTH_M);
+            let (ul, vl) = (fx * x * inv_z + cx, fy * y * inv_z + cy);
+            let ok = present[l] > 0.0 && z >= MIN_DEPTH_M && ul >= 0.0 && vl >= 0.0 && ul < u_end && vl < v_end;
+            inside[l] = if ok { 1.0 } else { 0.0 };
+            u[l] = if ok { ul } else { 0.0 };
+            v[l] = if ok { vl } else { 0.0 };
         }
-        run += 1;
-        if run == CHUNK {
-            out.cost += lane_sum(&costs);
-            run = 0;
+        // bilinear lookup: four loads a lane (a gather), the blend in lanes
+        let mut i_cur = [0.0f32; LANES];
+        for l in 0..LANES {
+            let (x0, y0) = (u[l] as usize, v[l] as usize);
+            let i = y0 * w + x0;
+            let at = |j: usize| level.current.get(j).copied().unwrap_or(0.0);
+            let (a, b, c, d) = (at(i), at(i + 1), at(i + w), at(i + w + 1));
+            let (fu, fv) = (u[l] - x0 as f32, v[l] - y0 as f32);
+            let top = a + (b - a) * fu;
+            let bottom = c + (d - c) * fu;
+            i_cur[l] = top + (bottom - top) * fv;
+        }
+        // residual, Huber cost and weight; a pixel outside weighs 0
+        let mut res = [0.0f32; LANES];
+        let mut weight = [0.0f32; LANES];
+        for l in 0..LANES {
+            let rl = i_cur[l] - i_prev[l];
+            let abs = rl.abs();
+            let quadratic = abs <= HUBER;
+            let cost = if quadratic { 0.5 * rl * rl } else { HUBER * (abs - 0.5 * HUBER) };
+            sums.cost[l] += cost * inside[l];
+            weight[l] = inside[l] * if quadratic { 1.0 } else { HUBER / abs.max(HUBER) };
+            res[l] = rl;
+            inliers += usize::from(inside[l] > 0.0 && abs <= INLIER_RESIDUAL);
+            warped += usize::from(inside[l] > 0.0);
         }
         if normal {
-            let weight = if quadratic { 1.0 } else { HUBER / abs };
-            chunk.add(jac, weight, res);
-            if chunk.count == CHUNK {
-                chunk.flush_into(&mut out);
+            let mut slot = 0;
+            for a in 0..6 {
+                let mut wa = [0.0f32; LANES];
+                for l in 0..LANES {
+                    wa[l] = jac[a][l] * weight[l];
+                    sums.g[a][l] += wa[l] * res[l];
+                }
+                for jb in jac.iter().take(a + 1) {
+                    if let Some(hs) = sums.h.get_mut(slot) {
+                        for l in 0..LANES {
+                            hs[l] += wa[l] * jb[l];
+                        }
+                    }
+                    slot += 1;
+                }
             }
         }
+        sums.blocks += 1;
+        if sums.blocks == BLOCKS_PER_FLUSH {
+            sums.flush_into(&mut out);
+        }
     }
-    out.cost += lane_sum(costs.get(..run).unwrap_or(&[]));
+    sums.flush_into(&mut out);
     (out.warped, out.inliers) = (warped, inliers);
     if normal {
-        chunk.flush_into(&mut out);
         out.h.fill_upper_triangle_with_lower_triangle();
     }
     out
@@ -814,6 +855,98 @@ mod tests {
     fn errors(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
         let d = a.inverse() * b;
         (d.translation.vector.norm(), d.rotation.angle().to_degrees())
+    }
+
+    /// The sums by their definition, one pixel at a time in f64: what the lane-wise loops
+    /// must give.
+    fn accumulate_reference(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>) -> Normal {
+        let [fx, fy, cx, cy] = *k;
+        let m = cur_from_prev.rotation.to_rotation_matrix().matrix().map(|v| v as f32);
+        let t = cur_from_prev.translation.vector.map(|v| v as f32);
+        let mut out = Normal::default();
+        for ((p, i_prev), jac) in level.points.iter().zip(&level.intensity).zip(&level.jacobian).take(level.used) {
+            let x = m.m11 * p[0] + m.m12 * p[1] + m.m13 * p[2] + t.x;
+            let y = m.m21 * p[0] + m.m22 * p[1] + m.m23 * p[2] + t.y;
+            let z = m.m31 * p[0] + m.m32 * p[1] + m.m33 * p[2] + t.z;
+            if z < MIN_DEPTH_M {
+                continue;
+            }
+            let (u, v) = (fx * x * (1.0 / z) + cx, fy * y * (1.0 / z) + cy);
+            let (w, h) = (level.width, level.height);
+            if !(u >= 0.0 && v >= 0.0 && u < (w - 1) as f32 && v < (h - 1) as f32) {
+                continue;
+            }
+            let (x0, y0) = (u as usize, v as usize);
+            let img = &level.current;
+            let (a, b, c, d) = (img[y0 * w + x0], img[y0 * w + x0 + 1], img[y0 * w + w + x0], img[y0 * w + w + x0 + 1]);
+            let (fu, fv) = (u - x0 as f32, v - y0 as f32);
+            let top = a + (b - a) * fu;
+            let res = top + (c + (d - c) * fu - top) * fv - i_prev;
+            let abs = res.abs();
+            out.warped += 1;
+            out.inliers += usize::from(abs <= INLIER_RESIDUAL);
+            let (cost, weight) =
+                if abs <= HUBER { (0.5 * res * res, 1.0) } else { (HUBER * (abs - 0.5 * HUBER), HUBER / abs) };
+            out.cost += f64::from(cost);
+            let j = Vector6::from_iterator(jac.iter().map(|v| f64::from(*v)));
+            out.h += j * j.transpose() * f64::from(weight);
+            out.g += j * f64::from(weight * res);
+        }
+        out
+    }
+
+    #[test]
+    fn the_lane_wise_sums_equal_the_definition_and_the_avx2_build_the_portable_one() {
+        // a motion that takes part of the image outside, on every level; the reference pixel
+        // counts are not multiples of the lane count
+        let truth = Isometry3::from_parts(Translation3::new(0.15, -0.08, 0.1), rotation_xyz(0.02, -0.03, 0.05));
+        let mut a = aligner_with_previous(&render(&Isometry3::identity()), PLANE_Z_M as f32);
+        a.set_current_image(&render(&truth));
+        a.prepare_depth();
+        for (l, level) in a.levels.iter_mut().enumerate() {
+            prepare_reference(level, &level_intrinsics(&K, l), l == 0);
+        }
+        let mut partly_outside = 0;
+        for (l, level) in a.levels.iter().enumerate() {
+            let k = level_intrinsics(&K, l);
+            for at in [
+                Isometry3::identity(),
+                truth.inverse(),
+                Isometry3::from_parts(Translation3::new(0.0, 0.0, -1.9), rotation_xyz(0.0, 0.0, 0.0)),
+            ] {
+                let want = accumulate_reference(level, &k, &at);
+                let got = accumulate_with(level, &k, &at, true, false);
+                assert_eq!((got.warped, got.inliers), (want.warped, want.inliers), "level {l}");
+                partly_outside += usize::from(want.warped < level.used && want.warped > 0);
+                let close = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-4 * scale.max(1e-9);
+                assert!(close(got.cost, want.cost, want.cost), "level {l}: cost {} vs {}", got.cost, want.cost);
+                let h_scale = want.h.abs().max();
+                assert!(
+                    got.h.iter().zip(want.h.iter()).all(|(a, b)| close(*a, *b, h_scale)),
+                    "level {l}: {} vs {}",
+                    got.h,
+                    want.h
+                );
+                let g_scale = want.g.abs().max();
+                assert!(
+                    got.g.iter().zip(want.g.iter()).all(|(a, b)| close(*a, *b, g_scale)),
+                    "level {l}: {} vs {}",
+                    got.g,
+                    want.g
+                );
+                // the cost alone gives the same cost and counts
+                let cost_only = accumulate_with(level, &k, &at, false, false);
+                assert_eq!((cost_only.cost, cost_only.warped), (got.cost, got.warped));
+                if avx2_available() {
+                    let wide = accumulate_with(level, &k, &at, true, true);
+                    assert_eq!(
+                        (wide.h, wide.g, wide.cost, wide.warped, wide.inliers),
+                        (got.h, got.g, got.cost, got.warped, got.inliers)
+                    );
+                }
+            }
+        }
+        assert!(partly_outside >= 4, "the motions must take some pixels outside: {partly_outside}");
     }
 
     #[test]

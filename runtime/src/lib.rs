@@ -36,6 +36,7 @@
 pub mod align;
 mod c_result;
 pub mod contract;
+mod cpu;
 mod depth_pool;
 mod engine;
 mod error;

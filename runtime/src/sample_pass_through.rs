@@ -28,6 +28,7 @@
 //! few row buffers, made once for the widest sensor a frame may have; a frame allocates
 //! nothing.
 
+use crate::cpu::avx2_available;
 use crate::frame::{is_valid_metres, DepthPixels, SparseDepth, MAX_SENSOR_SIDE_PX};
 use crate::nearest_sample::{self, NearestSample};
 
@@ -361,18 +362,6 @@ impl SamplePassThrough {
 impl Default for SamplePassThrough {
     fn default() -> Self {
         Self::new()
-    }
-}
-
-/// Whether the AVX2 build of the filtering can run here.
-fn avx2_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
     }
 }
 
