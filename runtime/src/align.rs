@@ -918,22 +918,14 @@ mod tests {
                 let got = accumulate_with(level, &k, &at, true, false);
                 assert_eq!((got.warped, got.inliers), (want.warped, want.inliers), "level {l}");
                 partly_outside += usize::from(want.warped < level.used && want.warped > 0);
-                let close = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-4 * scale.max(1e-9);
-                assert!(close(got.cost, want.cost, want.cost), "level {l}: cost {} vs {}", got.cost, want.cost);
-                let h_scale = want.h.abs().max();
-                assert!(
-                    got.h.iter().zip(want.h.iter()).all(|(a, b)| close(*a, *b, h_scale)),
-                    "level {l}: {} vs {}",
-                    got.h,
-                    want.h
-                );
-                let g_scale = want.g.abs().max();
-                assert!(
-                    got.g.iter().zip(want.g.iter()).all(|(a, b)| close(*a, *b, g_scale)),
-                    "level {l}: {} vs {}",
-                    got.g,
-                    want.g
-                );
+                // within 1e-4 of the largest entry: f32 sums in another order
+                let close = |got: &[f64], want: &[f64]| {
+                    let scale = want.iter().fold(1e-9f64, |m, v| m.max(v.abs()));
+                    got.iter().zip(want).all(|(a, b)| (a - b).abs() <= 1e-4 * scale)
+                };
+                assert!(close(&[got.cost], &[want.cost]), "level {l}: cost {} vs {}", got.cost, want.cost);
+                assert!(close(got.h.as_slice(), want.h.as_slice()), "level {l}: {} vs {}", got.h, want.h);
+                assert!(close(got.g.as_slice(), want.g.as_slice()), "level {l}: {} vs {}", got.g, want.g);
                 // the cost alone gives the same cost and counts
                 let cost_only = accumulate_with(level, &k, &at, false, false);
                 assert_eq!((cost_only.cost, cost_only.warped), (got.cost, got.warped));
