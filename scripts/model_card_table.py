@@ -55,11 +55,14 @@ def edge_f1(ds: list[dict]) -> float | None:
     return mean(f1) if f1 else None
 
 
+def f1_text(v: float | None) -> str:
+    return "–" if v is None else f"{v:.3f}"
+
+
 def table(ms: dict[str, dict[str, float]]) -> str:
     lines = ["| method | RMSE (mm) | MAE (mm) | iRMSE (1/km) | iMAE (1/km) | edge F1 |", "|---|---:|---:|---:|---:|---:|"]
     for method, m in ms.items():
-        f1 = "–" if m["edge_f1"] is None else f"{m['edge_f1']:.3f}"
-        lines.append(f"| {method} | {m['rmse_mm']:.0f} | {m['mae_mm']:.0f} | {m['irmse_per_km']:.1f} | {m['imae_per_km']:.1f} | {f1} |")
+        lines.append(f"| {method} | {m['rmse_mm']:.0f} | {m['mae_mm']:.0f} | {m['irmse_per_km']:.1f} | {m['imae_per_km']:.1f} | {f1_text(m['edge_f1'])} |")
     return "\n".join(lines)
 
 
@@ -99,9 +102,8 @@ for inp in LABELS:
     best = min((m for m in ms if m != OURS), key=lambda m: ms[m]["rmse_mm"])
     ok = ours <= ms[best]["rmse_mm"]
     verdicts.append((f"synthetic {inp}: ours {ours:.0f} mm vs {best} {ms[best]['rmse_mm']:.0f} mm", ok))
-    f1 = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
     best_f1 = max((ms[m]["edge_f1"] for m in ms if m != OURS and ms[m]["edge_f1"] is not None), default=None)
-    print(f"| {LABELS[inp]} | {ms[OURS]['images']:.0f} | {ours:.0f} | {best} | {ms[best]['rmse_mm']:.0f} | {ours / ms[best]['rmse_mm']:.2f} | {'PASS' if ok else 'FAIL'} | {f1(ms[OURS]['edge_f1'])} | {f1(best_f1)} |")
+    print(f"| {LABELS[inp]} | {ms[OURS]['images']:.0f} | {ours:.0f} | {best} | {ms[best]['rmse_mm']:.0f} | {ours / ms[best]['rmse_mm']:.2f} | {'PASS' if ok else 'FAIL'} | {f1_text(ms[OURS]['edge_f1'])} | {f1_text(best_f1)} |")
 print()
 for inp in ("paper", "clean"):
     if indoor and all(f"{s}_{inp}" in reports for s in indoor):

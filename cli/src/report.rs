@@ -198,6 +198,11 @@ impl Scorer {
     }
 }
 
+/// `v` with `digits` decimals, "–" when unknown.
+fn optional(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "–".to_string(), |v| format!("{v:.digits$}"))
+}
+
 /// A Markdown table row of depth metrics.
 pub fn depth_row(name: &str, d: &DepthMetrics) -> String {
     format!(
@@ -206,7 +211,7 @@ pub fn depth_row(name: &str, d: &DepthMetrics) -> String {
         d.mae_mm,
         d.irmse_per_km,
         d.imae_per_km,
-        d.boundary_f1.map_or_else(|| "–".to_string(), |f| format!("{f:.3}"))
+        optional(d.boundary_f1, 3)
     )
 }
 
@@ -216,15 +221,14 @@ pub const DEPTH_HEADER: &str =
 
 /// A Markdown table row of pose metrics.
 pub fn pose_row(name: &str, p: &PoseMetrics) -> String {
-    let opt = |v: Option<f64>, digits: usize| v.map_or_else(|| "–".to_string(), |v| format!("{v:.digits$}"));
     format!(
         "| {name:<22} | {:>10.4} | {:>9.4} | {:>12.4} | {:>13.3} | {:>12} | {:>12} | {:>10.3} |",
         p.ate_rmse_m,
         p.ate_scaled_rmse_m,
         p.rpe_trans_rmse_m,
         p.rpe_rot_rmse_deg,
-        opt(p.rpe_1s_trans_rmse_m, 4),
-        opt(p.rpe_1s_rot_rmse_deg, 3),
+        optional(p.rpe_1s_trans_rmse_m, 4),
+        optional(p.rpe_1s_rot_rmse_deg, 3),
         p.path_scale
     )
 }
