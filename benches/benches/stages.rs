@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use criterion::{criterion_group, criterion_main, Criterion};
 use dfinenet_runtime::preprocess::{halve_chw, resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
 use dfinenet_runtime::sample_pass_through::SamplePassThrough;
-use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource, SparseDepth};
+use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource, RgbImage, SparseDepth};
 use dfinenet_test_support::SyntheticFrame;
 
 // Engines reserve fixed memory by default (design §8).
@@ -65,19 +65,31 @@ fn preprocessing(c: &mut Criterion) {
     // Its costly case: 7 % accurate samples, so the gain is 1 and every row is filtered.
     let (mut plane, samples) = accurate_samples(640, 480);
     let accurate = SparseDepth::packed_f32(&samples, 640, 480);
+    let grey = vec![128u8; 640 * 480 * 3];
+    let grey = RgbImage::packed(&grey, 640, 480);
     let mut pass = SamplePassThrough::new();
-    assert_eq!(pass.apply(&mut plane, &accurate).gain, 1.0, "the bench must take the filtering path");
+    assert_eq!(pass.apply(&mut plane, &accurate, &grey).gain, 1.0, "the bench must take the filtering path");
     c.bench_function("postprocess/sample pass-through 640x480 (7 % accurate samples)", |b| {
-        b.iter(|| pass.apply(black_box(&mut plane), &accurate))
+        b.iter(|| pass.apply(black_box(&mut plane), &accurate, &grey))
+    });
+    // Depth edges from colour at their costly case: boxes whose outlines are colour edges, so
+    // every pixel near an outline is blended.
+    let (mut boxed_plane, boxed, colours) = boxes(640, 480);
+    let boxed = SparseDepth::packed_f32(&boxed, 640, 480);
+    let colours = RgbImage::packed(&colours, 640, 480);
+    let stats = pass.apply(&mut boxed_plane, &boxed, &colours);
+    assert!(stats.gain == 1.0 && stats.colour_gain == 1.0, "the bench must take the colour path: {stats:?}");
+    c.bench_function("postprocess/sample pass-through 640x480 (7 % accurate samples, boxes with colour edges)", |b| {
+        b.iter(|| pass.apply(black_box(&mut boxed_plane), &boxed, &colours))
     });
     // Dense input with holes (stereo-like): the averaged residual and the hole fill's
     // nearest-sample map instead of the samples written through.
     let (mut dense_plane, dense) = holed_samples(640, 480);
     let holed = SparseDepth::packed_f32(&dense, 640, 480);
-    let stats = pass.apply(&mut dense_plane, &holed);
+    let stats = pass.apply(&mut dense_plane, &holed, &grey);
     assert!(stats.gain == 0.0 && stats.hole_gain == 1.0, "the bench must take the hole path: {stats:?}");
     c.bench_function("postprocess/sample pass-through 640x480 (70 % accurate samples, 16x16 holes)", |b| {
-        b.iter(|| pass.apply(black_box(&mut dense_plane), &holed))
+        b.iter(|| pass.apply(black_box(&mut dense_plane), &holed, &grey))
     });
     // What one 640×480 frame costs in our own code, outside the graphs (target: ≤ 1 ms).
     c.bench_function(
@@ -88,7 +100,7 @@ fn preprocessing(c: &mut Criterion) {
                 halve_chw(&rgb, 320, 240, 3, &mut pose_rgb);
                 sparse_depth_to_input(black_box(&f.depth), 320, 240, 1.0 / 15.0, &mut sparse);
                 resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480);
-                pass.apply(black_box(&mut plane), &accurate)
+                pass.apply(black_box(&mut plane), &accurate, &grey)
             })
         },
     );
@@ -103,6 +115,23 @@ fn accurate_samples(w: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
         .map(|(i, &d)| if (i as u64).wrapping_mul(2_654_435_761) % 100 < 7 { d * 1.01 } else { 0.0 })
         .collect();
     (plane, samples)
+}
+
+/// The plane of [`accurate_samples`] with a box at 0.7 × its depth in each 128×128 tile
+/// (64×64, its own colour against a grey background), exact samples on 7 % of the pixels: 14 %
+/// of the pixels lie within 4 of an outline, where the scenes of the training sequences had
+/// 2–7 %.
+fn boxes(w: usize, h: usize) -> (Vec<f32>, Vec<f32>, Vec<u8>) {
+    let (plane, _) = accurate_samples(w, h);
+    let inside = |i: usize| (i % w) % 128 >= 32 && (i % w) % 128 < 96 && (i / w) % 128 >= 32 && (i / w) % 128 < 96;
+    let truth: Vec<f32> = plane.iter().enumerate().map(|(i, &d)| if inside(i) { 0.7 * d } else { d }).collect();
+    let samples = truth
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| if (i as u64).wrapping_mul(2_654_435_761) % 100 < 7 { d } else { 0.0 })
+        .collect();
+    let colours = (0..w * h).flat_map(|i| if inside(i) { [200, 60, 40] } else { [120, 120, 120] }).collect();
+    (plane, samples, colours)
 }
 
 /// The plane of [`accurate_samples`] and samples 0.5 % off it on about 70 % of its pixels, none

@@ -754,7 +754,7 @@ impl Engine {
             let (sw, sh) = (frame.rgb.width as usize, frame.rgb.height as usize);
             preprocess::resample_plane(depth, dw, dh, sensor, sw, sh);
             if let Some(pass) = self.pass_through.as_mut() {
-                stats = pass.apply(sensor, &frame.depth);
+                stats = pass.apply(sensor, &frame.depth, &frame.rgb);
             }
         }
         if let Some(aligner) = self.aligner.as_mut() {

@@ -35,6 +35,7 @@
 
 pub mod align;
 mod c_result;
+mod colour_edges;
 pub mod contract;
 mod cpu;
 mod depth_pool;

@@ -21,15 +21,18 @@
 //! sample's value, and back towards the net from [`HOLE_FADE`] to [`HOLE_REACH`] pixels,
 //! where on the training sequences the net did better than a copy from far away; in near-full
 //! input ([`EDGE_DENSE_NONE`] … [`EDGE_DENSE_FULL`]), whose holes are edge dropouts, the pixels
-//! next to a sample take its value too. Training's evaluation applies the same rule
-//! (`train/dfinenet_train/pass_through.py`).
+//! next to a sample take its value too. Where samples are passed through (gain > 0), pixels
+//! at depth steps then take the depth of the samples whose colour they share, as far as the
+//! frame's samples show its colour edges to be its depth edges (`crate::colour_edges`).
+//! Training's evaluation applies the same rule (`train/dfinenet_train/pass_through.py`).
 //!
-//! Memory: nine filtered rows of residuals and weights, the nearest-sample map's rows and a
-//! few row buffers, made once for the widest sensor a frame may have; a frame allocates
-//! nothing.
+//! Memory: nine filtered rows of residuals and weights, the nearest-sample map's rows, the
+//! colour step's rows and a few row buffers, made once for the widest sensor a frame may have;
+//! a frame allocates nothing.
 
+use crate::colour_edges::ColourEdges;
 use crate::cpu::avx2_available;
-use crate::frame::{is_valid_metres, DepthPixels, SparseDepth, MAX_SENSOR_SIDE_PX};
+use crate::frame::{is_valid_metres, DepthPixels, RgbImage, SparseDepth, MAX_SENSOR_SIDE_PX};
 use crate::nearest_sample::{self, NearestSample};
 
 /// Median relative residual |sample / depth − 1| at or below which samples pass fully.
@@ -124,6 +127,10 @@ pub struct PassThroughStats {
     /// 0 … 1: how far the hole fill reaches pixels next to a sample too (near-full input:
     /// [`EDGE_DENSE_NONE`] … [`EDGE_DENSE_FULL`]).
     pub hole_edges: f32,
+    /// 0 … 1: how far this frame's samples showed that colour edges are its depth edges, the
+    /// weight of the depth edges from colour (`crate::colour_edges`) beside `gain`; 0 where
+    /// `gain` is.
+    pub colour_gain: f32,
 }
 
 impl PassThroughStats {
@@ -135,6 +142,7 @@ impl PassThroughStats {
         averaged_gain: 0.0,
         hole_gain: 0.0,
         hole_edges: 0.0,
+        colour_gain: 0.0,
     };
 }
 
@@ -153,6 +161,8 @@ pub struct SamplePassThrough {
     /// Each pixel's nearest sample, for the hole fill (its rows pushed `REACH` ahead of the
     /// row written).
     nearest: NearestSample,
+    /// The depth edges from colour, after the spread.
+    edges: ColourEdges,
     /// Whether this CPU runs the AVX2 build of the filtering (the same arithmetic, 8 lanes).
     avx2: bool,
 }
@@ -172,17 +182,35 @@ impl SamplePassThrough {
             padded_weight: vec![0.0; max_width + 2 * RADIUS],
             samples: vec![0.0; RING * max_width],
             nearest: NearestSample::with_max_width(max_width),
+            edges: ColourEdges::with_max_width(max_width),
             avx2: avx2_available(),
         }
     }
 
     /// Corrects `depth` (the enlarged net depth, the sparse input's width × height, row-major)
-    /// in place with the samples of `sparse`. A plane of another size is left as it is.
-    pub fn apply(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>) -> PassThroughStats {
+    /// in place with the samples of `sparse`, and at depth steps with the colours of `rgb`
+    /// (the frame's image, registered to the samples). A plane of another size is left as it
+    /// is; an image of another size gets no depth edges from colour.
+    pub fn apply(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, rgb: &RgbImage<'_>) -> PassThroughStats {
         let (w, h) = (sparse.width as usize, sparse.height as usize);
         if w == 0 || h == 0 || w > self.max_width || depth.len() != w * h {
             return PassThroughStats::NO_SAMPLES;
         }
+        let mut stats = self.gate_and_spread_here(depth, sparse, w, h);
+        if stats.gain > 0.0 {
+            stats.colour_gain = self.edges.apply(depth, rgb, w, h, stats.gain, |y, out| sample_row(sparse, y, out));
+        }
+        stats
+    }
+
+    /// [`Self::gate_and_spread`] in the build this CPU runs.
+    fn gate_and_spread_here(
+        &mut self,
+        depth: &mut [f32],
+        sparse: &SparseDepth<'_>,
+        w: usize,
+        h: usize,
+    ) -> PassThroughStats {
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is true only where the CPU reports AVX2 (`avx2_available`).
@@ -254,7 +282,15 @@ impl SamplePassThrough {
         let holes = ((density - HOLE_DENSE_NONE) / (HOLE_DENSE_FULL - HOLE_DENSE_NONE)).clamp(0.0, 1.0);
         let hole_gain = agreement * holes;
         let hole_edges = ((density - EDGE_DENSE_NONE) / (EDGE_DENSE_FULL - EDGE_DENSE_NONE)).clamp(0.0, 1.0);
-        PassThroughStats { samples: total, median_residual, gain, averaged_gain, hole_gain, hole_edges }
+        PassThroughStats {
+            samples: total,
+            median_residual,
+            gain,
+            averaged_gain,
+            hole_gain,
+            hole_edges,
+            colour_gain: 0.0,
+        }
     }
 
     /// Adds the spread residuals (× `gain + averaged`) and blends the samples in (× `gain`,
@@ -475,7 +511,12 @@ mod tests {
 
     fn run(depth: &mut [f32], samples: &[f32], w: u32, h: u32) -> PassThroughStats {
         let mut pass = SamplePassThrough::with_max_width(64);
-        pass.apply(depth, &SparseDepth::packed_f32(samples, w, h))
+        pass.apply(depth, &SparseDepth::packed_f32(samples, w, h), &RgbImage::packed(&grey(w, h), w, h))
+    }
+
+    /// One colour everywhere: colour tells no edge, so the depth edges from colour do nothing.
+    fn grey(w: u32, h: u32) -> Vec<u8> {
+        vec![128; 3 * (w * h) as usize]
     }
 
     /// A plane at 2 m, samples at 2.02 m (1 % off) on every third column of every other row.
@@ -752,10 +793,12 @@ mod tests {
             let mut portable = SamplePassThrough::with_max_width(64);
             portable.avx2 = false;
             let mut a = depth.clone();
-            let stats_a = portable.apply(&mut a, &sparse);
+            let stats_a =
+                portable.apply(&mut a, &sparse, &RgbImage::packed(&grey(w as u32, h as u32), w as u32, h as u32));
             let mut native = SamplePassThrough::with_max_width(64);
             let mut b = depth.clone();
-            let stats_b = native.apply(&mut b, &sparse);
+            let stats_b =
+                native.apply(&mut b, &sparse, &RgbImage::packed(&grey(w as u32, h as u32), w as u32, h as u32));
             assert_eq!((stats_a, a), (stats_b, b), "avx2 here: {}", native.avx2);
         }
     }
@@ -824,10 +867,12 @@ mod tests {
             strided[y * (w + 5)..y * (w + 5) + w].copy_from_slice(&raw[y * w..(y + 1) * w]);
         }
         let mut pass = SamplePassThrough::with_max_width(64);
+        let colours = grey(w as u32, h as u32);
+        let rgb = RgbImage::packed(&colours, w as u32, h as u32);
         let mut a = depth.clone();
-        pass.apply(&mut a, &SparseDepth::packed_u16(&raw, 5000.0, w as u32, h as u32));
+        pass.apply(&mut a, &SparseDepth::packed_u16(&raw, 5000.0, w as u32, h as u32), &rgb);
         let mut b = depth.clone();
-        pass.apply(&mut b, &SparseDepth::packed_f32(&metres, w as u32, h as u32));
+        pass.apply(&mut b, &SparseDepth::packed_f32(&metres, w as u32, h as u32), &rgb);
         let mut c = depth.clone();
         let sparse = SparseDepth {
             pixels: DepthPixels::U16 { data: &strided, scale: 5000.0 },
@@ -835,7 +880,7 @@ mod tests {
             height: h as u32,
             stride_px: w + 5,
         };
-        pass.apply(&mut c, &sparse);
+        pass.apply(&mut c, &sparse, &rgb);
         for ((x, y), z) in a.iter().zip(&b).zip(&c) {
             assert!((x - y).abs() < 1e-6 && x == z);
         }

@@ -147,7 +147,8 @@ fn sensor_resolution_frames_are_resized_and_depth_comes_back_at_both_resolutions
 
 /// End to end through the engine (docs/design.md §4, "Samples at sensor resolution"): the
 /// sensor-resolution depth is the net's enlarged depth with the frame's samples passed through
-/// by the rule (`SamplePassThrough`, unit-tested in the runtime), the model-resolution depth is
+/// by the rule (`SamplePassThrough`, unit-tested in the runtime, with the frame's colours for
+/// the depth edges from colour), the model-resolution depth is
 /// the net's, and the result reports what the pass-through did. The fixture net's depth does
 /// not follow its samples, so whether the gain is 1 or 0 is set up on the rule's own terms.
 #[test]
@@ -184,8 +185,11 @@ fn the_sensor_resolution_depth_has_the_samples_passed_through() {
         let (out, model_out, stats) = run(true, samples);
         assert_eq!(model_out, model_base, "the model-resolution depth is the net's");
         let mut expected = baseline.clone();
-        let direct =
-            SamplePassThrough::new().apply(&mut expected, &SparseDepth::packed_f32(samples, sw as u32, sh as u32));
+        let direct = SamplePassThrough::new().apply(
+            &mut expected,
+            &SparseDepth::packed_f32(samples, sw as u32, sh as u32),
+            &scene.frame(1_000).rgb,
+        );
         assert_eq!(stats, direct);
         assert_eq!(out, expected);
         assert_eq!(stats.samples as usize, samples.iter().filter(|&&s| s > 0.0).count());

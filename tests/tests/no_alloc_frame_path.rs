@@ -1,5 +1,5 @@
 //! Our own frame-path code allocates nothing: preprocessing, resampling, the sample
-//! pass-through, pose math and TUM-line formatting run thousands of times under a counting
+//! pass-through with its depth edges from colour, pose math and TUM-line formatting run thousands of times under a counting
 //! global allocator.
 //! (tract's allocations inside the graph runs are measured by `benches`' `alloc_census`;
 //! `fixed_memory_*` prove the whole frame path with them.) A plain program, no test
@@ -9,7 +9,7 @@ use dfinenet_runtime::memory::CountingAllocator;
 use dfinenet_runtime::pose::{isometry_from_vec6, write_tum_line, Trajectory};
 use dfinenet_runtime::preprocess::{resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
 use dfinenet_runtime::sample_pass_through::SamplePassThrough;
-use dfinenet_runtime::SparseDepth;
+use dfinenet_runtime::{RgbImage, SparseDepth};
 use dfinenet_test_support::SyntheticFrame;
 
 #[global_allocator]
@@ -24,12 +24,26 @@ fn main() {
     let mut sensor = vec![0.0f32; 640 * 480];
     let mut trajectory = Trajectory::default();
     let mut line = heapless::String::<160>::new();
-    // samples 1 % off a plane on every tenth pixel: the pass-through's filtering path
+    // samples 1 % off a plane on every seventh pixel: the pass-through's filtering path; and a
+    // nearer band whose colour differs, so the depth edges from colour act too
     let mut plane = vec![2.0f32; 640 * 480];
-    let samples: Vec<f32> = (0..640 * 480).map(|i| if i % 10 == 0 { 2.02 } else { 0.0 }).collect();
+    let band = |i: usize| (300..340).contains(&(i % 640));
+    let samples: Vec<f32> = (0..640 * 480)
+        .map(|i| {
+            if i % 7 != 0 {
+                0.0
+            } else if band(i) {
+                1.5
+            } else {
+                2.02
+            }
+        })
+        .collect();
     let samples = SparseDepth::packed_f32(&samples, 640, 480);
+    let colours: Vec<u8> = (0..640 * 480).flat_map(|i| if band(i) { [200, 40, 40] } else { [60, 60, 60] }).collect();
+    let colours = RgbImage::packed(&colours, 640, 480);
     let mut pass = SamplePassThrough::new();
-    let mut gain = 0.0;
+    let (mut gain, mut colour_gain) = (0.0, 0.0);
 
     CountingAllocator::arm();
     for k in 0..2_000 {
@@ -37,7 +51,8 @@ fn main() {
         sparse_depth_to_input(&f.depth, w, h, 1.0 / 15.0, &mut sparse);
         if k % 100 == 0 {
             resample_plane(&sparse, w, h, &mut sensor, 640, 480);
-            gain = pass.apply(&mut plane, &samples).gain;
+            let stats = pass.apply(&mut plane, &samples, &colours);
+            (gain, colour_gain) = (stats.gain, stats.colour_gain);
         }
         let rel = isometry_from_vec6(&[0.01, 0.0, 0.02, 0.001, 0.002, 0.003]);
         let world = trajectory.push(&rel);
@@ -48,4 +63,5 @@ fn main() {
     assert_eq!(counts, Default::default(), "the frame path allocated");
     assert!(sparse.iter().any(|&d| d > 0.0) && !line.is_empty());
     assert_eq!(gain, 1.0, "the pass-through must have filtered");
+    assert!(colour_gain > 0.0, "the depth edges from colour must have acted");
 }

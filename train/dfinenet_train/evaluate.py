@@ -67,7 +67,7 @@ def predict(model, seq: TumSequence, out: Path, sensor: str | None, sensor_folde
                 world = world @ pose_vec_to_matrix(vec.double())[0].numpy()
             # as the runtime: bilinear to the sensor's size, then the sample pass-through
             d_sensor = F.interpolate(d, size=(sh, sw), mode="bilinear", align_corners=False)[0, 0].numpy() if (sh, sw) != (h, w) else d[0, 0].numpy()
-            d_sensor = pass_through.apply(d_sensor, sparse)[0]
+            d_sensor = pass_through.apply(d_sensor, sparse, rgb)[0]
         prev = rgb01
         t = seq.timestamps[i]
         name = f"{t:.6f}.png"

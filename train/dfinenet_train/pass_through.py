@@ -17,6 +17,11 @@ too. The median is read off the same histogram as
 the runtime's (200 bins below GATE_NONE, the upper edge of the median's bin), and the nearest
 sample breaks ties as the runtime's map does (`runtime/src/nearest_sample.rs`: the sample above,
 then the smaller |dx|, then the left), so both give the same answer.
+
+Where the samples are passed through (gain > 0) and the frame's image is given, pixels at a
+depth step are then blended towards the colour-weighted mean of their 9×9 window's samples, as
+far as the frame's own samples show colour edges to be its depth edges (`colour_edges`; the
+runtime's `runtime/src/colour_edges.rs`).
 """
 
 from __future__ import annotations
@@ -34,6 +39,13 @@ SPREAD_EPS = 0.02
 BINS = 200
 MIN_DEPTH_M = 0.05
 TAPS = np.array([1, 8, 28, 56, 70, 56, 28, 8, 1], np.float32) / 256
+STEP_START, STEP_FULL = 0.05, 0.15
+COLOUR_SIGMA = 10.0
+AGREEMENT_FULL, AGREEMENT_NONE = 0.6, 0.9
+CHECK_EVERY = 4
+MIN_WEIGHT = 1e-6
+RADIUS = 4
+COLOUR_TABLE_LEN = 4096  # colour weights exp(−d / 2σ²) tabled over the integer squared RGB distance d
 
 
 def gains(depth: np.ndarray, sparse: np.ndarray) -> tuple[float, float, float, float]:
@@ -59,7 +71,7 @@ def gains(depth: np.ndarray, sparse: np.ndarray) -> tuple[float, float, float, f
 
 def _shifted(a: np.ndarray, fill, dy: int = 0, dx: int = 0) -> np.ndarray:
     """`out[y, x] = a[y + dy, x + dx]`, `fill` outside the image."""
-    h, w = a.shape
+    h, w = a.shape[:2]
     out = np.full_like(a, fill)
     out[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)] = a[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
     return out
@@ -89,9 +101,63 @@ def nearest_sample(sparse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d2, nearest
 
 
-def apply(depth: np.ndarray, sparse: np.ndarray) -> tuple[np.ndarray, float, float, float]:
+def colour_edges(depth: np.ndarray, sparse: np.ndarray, rgb: np.ndarray, gain: float) -> tuple[np.ndarray, float]:
+    """`depth` (the pass-through's output) blended at depth steps towards the colour-weighted
+    samples of each pixel's 9×9 window (`rgb`: H×W×3 uint8, registered to `sparse`), by
+    `gain` × the colour gain × the step's ramp; returns it and the colour gain (0: unchanged).
+    The colour gain comes from predicting every CHECK_EVERY-th row's samples inside a step from
+    the other samples of their window, with colour weights and with the spatial taps alone."""
+    h, w = depth.shape
+    if gain <= 0.0 or rgb.shape[:2] != (h, w):
+        return depth, 0.0
+    valid = np.isfinite(sparse) & (sparse > 0)
+    s = np.where(valid, sparse, 0).astype(np.float32)
+    colours = rgb.astype(np.int64)
+    inverse = np.float32(-0.5) / (np.float32(COLOUR_SIGMA) * np.float32(COLOUR_SIGMA))
+    table = np.exp(np.arange(COLOUR_TABLE_LEN, dtype=np.float32) * inverse)
+    high = np.zeros_like(s)
+    low = np.full_like(s, np.inf)
+    colour_sum, colour_weight, spatial_sum, spatial_weight = (np.zeros_like(s) for _ in range(4))
+    loo = [np.zeros_like(s) for _ in range(4)]  # the same sums without the pixel's own sample
+    for dy in range(-RADIUS, RADIUS + 1):
+        for dx in range(-RADIUS, RADIUS + 1):
+            shifted = _shifted(s, np.float32(0), dy=dy, dx=dx)
+            has = shifted > 0
+            high = np.where(has, np.maximum(high, shifted), high)
+            low = np.where(has, np.minimum(low, shifted), low)
+            distance = ((_shifted(colours, 0, dy=dy, dx=dx) - colours) ** 2).sum(-1)
+            spatial = np.where(has, TAPS[dy + RADIUS] * TAPS[dx + RADIUS], np.float32(0))
+            weight = spatial * np.where(distance < COLOUR_TABLE_LEN, table[np.minimum(distance, COLOUR_TABLE_LEN - 1)], np.float32(0))
+            terms = (weight * shifted, weight, spatial * shifted, spatial)
+            for total, term in zip((colour_sum, colour_weight, spatial_sum, spatial_weight), terms):
+                total += term
+            if (dy, dx) != (0, 0):
+                for total, term in zip(loo, terms):
+                    total += term
+    step = np.where(np.isfinite(low), high / np.where(np.isfinite(low), low, 1) - 1, 0).astype(np.float32)
+    checked = valid & (step > STEP_START) & (loo[1] > MIN_WEIGHT) & (loo[3] > 0)
+    checked[np.arange(h) % CHECK_EVERY != 0] = False
+    spatial_error = np.abs(loo[2][checked] / loo[3][checked] - s[checked]).astype(np.float64).sum()
+    if spatial_error <= 0:
+        return depth, 0.0
+    colour_error = np.abs(loo[0][checked] / loo[1][checked] - s[checked]).astype(np.float64).sum()
+    ratio = np.float32(colour_error / spatial_error)
+    full, none = np.float32(AGREEMENT_FULL), np.float32(AGREEMENT_NONE)
+    colour_gain = np.float32(np.clip((none - ratio) / (none - full), 0, 1))
+    if colour_gain == 0.0:
+        return depth, 0.0
+    start = np.float32(STEP_START)
+    ramp = np.clip((step - start) / (np.float32(STEP_FULL) - start), 0, 1)
+    blend = ~valid & (ramp > 0) & (colour_weight > MIN_WEIGHT)
+    guided = colour_sum / np.where(blend, colour_weight, 1)
+    out = depth.copy()
+    out[blend] += ((np.float32(gain) * colour_gain) * ramp[blend]) * (guided[blend] - depth[blend])
+    return out, float(colour_gain)
+
+
+def apply(depth: np.ndarray, sparse: np.ndarray, rgb: np.ndarray | None = None) -> tuple[np.ndarray, float, float, float]:
     """The corrected depth (float32, `depth`'s shape) and the gain, averaged gain and hole
-    gain used."""
+    gain used; with the frame's image `rgb` (H×W×3 uint8), depth edges from colour too."""
     depth = depth.astype(np.float32)
     g, a, holes, _ = gains(depth, sparse)
     if g == 0.0 and a == 0.0 and holes == 0.0:
@@ -122,4 +188,6 @@ def apply(depth: np.ndarray, sparse: np.ndarray) -> tuple[np.ndarray, float, flo
             (np.float32(REACH) - distance) / np.float32(REACH - HOLE_FADE), 0, 1
         )
         out = np.where(weight > 0, out + (np.float32(holes) * weight) * (nearest - out), out).astype(np.float32)
+    if rgb is not None and g > 0.0:
+        out = colour_edges(out, sparse, rgb, g)[0]
     return out, g, a, holes

@@ -1,0 +1,481 @@
+//! Depth edges from colour where accurate samples disagree (docs/design.md §4, "Depth edges
+//! from colour").
+//!
+//! The net's depth, enlarged and corrected by the spread residuals of the sample
+//! pass-through, is smooth: where the samples around a pixel lie on two surfaces, its value
+//! lies between them, and the depth edge is a ramp several pixels wide. Where a pixel's 9×9
+//! window holds samples whose depths differ by more than [`STEP_START`] (relative), the pixel
+//! is blended towards a colour-weighted mean of those samples — each weighted by the binomial
+//! spatial taps times exp(−|ΔRGB|² / 2σ²) against the pixel's own colour — fully from
+//! [`STEP_FULL`]: a pixel takes the depth of the samples that look like it, as a joint
+//! bilateral filter does, so the step falls where the image has its edge.
+//!
+//! That holds only where colour edges are depth edges, at the same pixels: depth registered to
+//! the colour camera (the simulator, TUM's registered Kinect maps, a RealSense's aligned
+//! depth), not a depth camera offset from the colour one (7-Scenes' raw Kinect maps, where it
+//! raised the RMSE). So each frame first checks it on its own samples: every
+//! [`CHECK_EVERY`]-th row's samples inside a step are predicted from the other samples of their
+//! window, once with the colour weights and once with the spatial taps alone, and the colour
+//! gain falls from 1 to 0 as the ratio of the two mean absolute errors goes from
+//! [`AGREEMENT_FULL`] to [`AGREEMENT_NONE`] (simulated rooms 0.2–0.5, 7-Scenes 0.96–1.05).
+//! The blend is that gain times the pass-through's own gain, so noisy or dense input, which
+//! the pass-through leaves to the net, is left alone here too; samples keep their value.
+//!
+//! Memory: nine rows of samples and of their horizontal window maxima and minima for the
+//! widest sensor, made once; a frame allocates nothing.
+
+use crate::frame::RgbImage;
+
+/// Relative depth step (window's largest sample / smallest − 1) from which a pixel is blended
+/// towards the colour-weighted samples.
+pub const STEP_START: f32 = 0.05;
+/// Relative step from which it takes them fully (as far as the gains allow).
+pub const STEP_FULL: f32 = 0.15;
+/// σ of the colour weight, in 8-bit units of the RGB distance (the three channels' squared
+/// differences summed). On the training sequences (4 simulated rooms and corridors, clean 7 %
+/// and LiDAR input, 8 frames each) σ = 10 kept more edges than 20 at a lower RMSE, 5 more edges
+/// at a higher one.
+pub const COLOUR_SIGMA: f32 = 10.0;
+/// Ratio of the colour-weighted to the spatial prediction's mean absolute error at the checked
+/// samples up to which the colour weights are trusted fully.
+pub const AGREEMENT_FULL: f32 = 0.6;
+/// Ratio from which they are not used: colour predicts the samples no better than position.
+pub const AGREEMENT_NONE: f32 = 0.9;
+/// Every this many rows, the samples are checked (a quarter of them: the ratio is an average
+/// over hundreds of samples, and the check reads as much per sample as the blend per pixel).
+pub const CHECK_EVERY: usize = 4;
+/// The colour weights are read off a table of exp(−d / 2σ²) over the integer squared RGB
+/// distance d; from this distance on (e^−20 with σ = 10) the weight is 0.
+const COLOUR_TABLE_LEN: usize = 4096;
+/// Colour weight below which a window's samples give no depth (none of them looks like the
+/// pixel): the pixel keeps the pass-through's value.
+const MIN_WEIGHT: f32 = 1e-6;
+/// The binomial taps of the pass-through's spread (σ = √2 pixels).
+const TAPS: [f32; 9] = [
+    1.0 / 256.0,
+    8.0 / 256.0,
+    28.0 / 256.0,
+    56.0 / 256.0,
+    70.0 / 256.0,
+    56.0 / 256.0,
+    28.0 / 256.0,
+    8.0 / 256.0,
+    1.0 / 256.0,
+];
+const RADIUS: usize = 4;
+const RING: usize = TAPS.len();
+
+/// The colour-weighted and the spatial mean of a window's samples, as sums.
+#[derive(Debug, Clone, Copy, Default)]
+struct WindowSums {
+    colour: f32,
+    colour_weight: f32,
+    spatial: f32,
+    spatial_weight: f32,
+}
+
+/// The step's buffers (see the module's documentation).
+pub struct ColourEdges {
+    max_width: usize,
+    /// `RING` rows of samples in metres (0 = none), row `y` in slot `y % RING`.
+    samples: Vec<f32>,
+    /// The same rows' largest sample within `RADIUS` columns (0 = none).
+    row_max: Vec<f32>,
+    /// Their smallest (`f32::INFINITY` = none).
+    row_min: Vec<f32>,
+    /// The 9×9 window's largest and smallest sample around each pixel of the row at hand.
+    window_max: Vec<f32>,
+    window_min: Vec<f32>,
+    /// One row of samples with `RADIUS` pixels of "none" each side, for the maxima and for
+    /// the minima.
+    padded_high: Vec<f32>,
+    padded_low: Vec<f32>,
+    /// exp(−d / 2σ²) for d in `0..COLOUR_TABLE_LEN`.
+    colour_weights: Vec<f32>,
+    /// Rows `0..filled` have been put in the ring.
+    filled: usize,
+}
+
+impl ColourEdges {
+    pub(crate) fn with_max_width(max_width: usize) -> Self {
+        Self {
+            max_width,
+            samples: vec![0.0; RING * max_width],
+            row_max: vec![0.0; RING * max_width],
+            row_min: vec![0.0; RING * max_width],
+            window_max: vec![0.0; max_width],
+            window_min: vec![0.0; max_width],
+            padded_high: vec![0.0; max_width + 2 * RADIUS],
+            padded_low: vec![f32::INFINITY; max_width + 2 * RADIUS],
+            colour_weights: colour_weight_table(),
+            filled: 0,
+        }
+    }
+
+    /// Blends `depth` (`w`×`h`, the pass-through's output) towards the colour-weighted samples
+    /// at depth steps, by `gain` (the pass-through's) times the colour gain this frame's own
+    /// samples give; returns that colour gain (0: nothing done). `row_samples(y, out)` writes
+    /// row `y`'s samples in metres, 0 where none. A plane of another size is left alone.
+    pub(crate) fn apply(
+        &mut self,
+        depth: &mut [f32],
+        rgb: &RgbImage<'_>,
+        w: usize,
+        h: usize,
+        gain: f32,
+        mut row_samples: impl FnMut(usize, &mut [f32]),
+    ) -> f32 {
+        if gain <= 0.0
+            || w == 0
+            || w > self.max_width
+            || depth.len() != w * h
+            || rgb.width as usize != w
+            || rgb.height as usize != h
+        {
+            return 0.0;
+        }
+        let colour_gain = self.colour_gain(rgb, w, h, &mut row_samples);
+        if colour_gain > 0.0 {
+            self.blend(depth, rgb, w, h, gain * colour_gain, &mut row_samples);
+        }
+        colour_gain
+    }
+
+    /// The colour gain from the leave-one-out check of every `CHECK_EVERY`-th row's samples.
+    fn colour_gain(
+        &mut self,
+        rgb: &RgbImage<'_>,
+        w: usize,
+        h: usize,
+        row_samples: &mut impl FnMut(usize, &mut [f32]),
+    ) -> f32 {
+        let (mut colour_error, mut spatial_error) = (0.0f64, 0.0f64);
+        self.filled = 0;
+        for y in (0..h).step_by(CHECK_EVERY) {
+            self.prepare_row(w, h, y, row_samples);
+            let own = (y % RING) * w;
+            for x in 0..w {
+                let s = self.samples.get(own + x).copied().unwrap_or(0.0);
+                if s <= 0.0 || self.step(x) <= STEP_START {
+                    continue;
+                }
+                let sums = self.window_sums(rgb, w, h, x, y, true);
+                if sums.colour_weight > MIN_WEIGHT && sums.spatial_weight > 0.0 {
+                    colour_error += f64::from((sums.colour / sums.colour_weight - s).abs());
+                    spatial_error += f64::from((sums.spatial / sums.spatial_weight - s).abs());
+                }
+            }
+        }
+        if spatial_error <= 0.0 {
+            return 0.0;
+        }
+        let ratio = (colour_error / spatial_error) as f32;
+        ((AGREEMENT_NONE - ratio) / (AGREEMENT_NONE - AGREEMENT_FULL)).clamp(0.0, 1.0)
+    }
+
+    /// Every pixel without a sample at a depth step blended by `gain` × its step's ramp.
+    fn blend(
+        &mut self,
+        depth: &mut [f32],
+        rgb: &RgbImage<'_>,
+        w: usize,
+        h: usize,
+        gain: f32,
+        row_samples: &mut impl FnMut(usize, &mut [f32]),
+    ) {
+        self.filled = 0;
+        for y in 0..h {
+            self.prepare_row(w, h, y, row_samples);
+            let own = (y % RING) * w;
+            let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
+            for (x, d) in row.iter_mut().enumerate() {
+                let ramp = ((self.step(x) - STEP_START) / (STEP_FULL - STEP_START)).clamp(0.0, 1.0);
+                if ramp <= 0.0 || self.samples.get(own + x).copied().unwrap_or(0.0) > 0.0 {
+                    continue;
+                }
+                let sums = self.window_sums(rgb, w, h, x, y, false);
+                if sums.colour_weight > MIN_WEIGHT {
+                    *d += (gain * ramp) * (sums.colour / sums.colour_weight - *d);
+                }
+            }
+        }
+    }
+
+    /// The relative step of the window around pixel `x` of the prepared row (0 without
+    /// samples).
+    #[inline(always)]
+    fn step(&self, x: usize) -> f32 {
+        let (high, low) =
+            (self.window_max.get(x).copied().unwrap_or(0.0), self.window_min.get(x).copied().unwrap_or(f32::INFINITY));
+        if low.is_finite() {
+            high / low - 1.0
+        } else {
+            0.0
+        }
+    }
+
+    /// Rings filled up to row `y + RADIUS`, and the window maxima and minima of row `y`.
+    fn prepare_row(&mut self, w: usize, h: usize, y: usize, row_samples: &mut impl FnMut(usize, &mut [f32])) {
+        while self.filled < h && self.filled <= y + RADIUS {
+            let r = self.filled;
+            if r + RADIUS >= y {
+                self.fill_row(w, r, row_samples);
+            }
+            self.filled += 1;
+        }
+        let first = y.saturating_sub(RADIUS);
+        let last = (y + RADIUS).min(h - 1);
+        let high = self.window_max.get_mut(..w).unwrap_or(&mut []);
+        high.fill(0.0);
+        let low = self.window_min.get_mut(..w).unwrap_or(&mut []);
+        low.fill(f32::INFINITY);
+        for r in first..=last {
+            let slot = (r % RING) * w;
+            let (row_high, row_low) =
+                (self.row_max.get(slot..slot + w).unwrap_or(&[]), self.row_min.get(slot..slot + w).unwrap_or(&[]));
+            for (((hi, lo), &rh), &rl) in high.iter_mut().zip(low.iter_mut()).zip(row_high).zip(row_low) {
+                *hi = hi.max(rh);
+                *lo = lo.min(rl);
+            }
+        }
+    }
+
+    /// Row `r`'s samples into its ring slot, with their horizontal window maxima and minima.
+    fn fill_row(&mut self, w: usize, r: usize, row_samples: &mut impl FnMut(usize, &mut [f32])) {
+        let slot = (r % RING) * w;
+        let samples = self.samples.get_mut(slot..slot + w).unwrap_or(&mut []);
+        row_samples(r, samples);
+        // padded with "none" each side: 0 for the maxima, infinity for the minima
+        let high = self.padded_high.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
+        high.copy_from_slice(samples);
+        let low = self.padded_low.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
+        for (l, &s) in low.iter_mut().zip(samples.iter()) {
+            *l = if s > 0.0 { s } else { f32::INFINITY };
+        }
+        self.padded_high.get_mut(RADIUS + w..2 * RADIUS + w).unwrap_or(&mut []).fill(0.0);
+        self.padded_low.get_mut(RADIUS + w..2 * RADIUS + w).unwrap_or(&mut []).fill(f32::INFINITY);
+        window_extreme(&self.padded_high, self.row_max.get_mut(slot..slot + w).unwrap_or(&mut []), f32::max);
+        window_extreme(&self.padded_low, self.row_min.get_mut(slot..slot + w).unwrap_or(&mut []), f32::min);
+    }
+
+    /// The window sums around (`x`, `y`), without the pixel's own sample if `leave_out`.
+    fn window_sums(&self, rgb: &RgbImage<'_>, w: usize, h: usize, x: usize, y: usize, leave_out: bool) -> WindowSums {
+        let centre = pixel(rgb.row(y), x);
+        let mut sums = WindowSums::default();
+        let (x0, x1) = (x.saturating_sub(RADIUS), (x + RADIUS).min(w - 1));
+        for r in y.saturating_sub(RADIUS)..=(y + RADIUS).min(h - 1) {
+            let slot = (r % RING) * w;
+            let samples = self.samples.get(slot + x0..=slot + x1).unwrap_or(&[]);
+            let colours = rgb.row(r);
+            let row_tap = TAPS.get(r + RADIUS - y).copied().unwrap_or(0.0);
+            for (xx, &s) in (x0..=x1).zip(samples) {
+                if s <= 0.0 || (leave_out && r == y && xx == x) {
+                    continue;
+                }
+                let spatial = row_tap * TAPS.get(xx + RADIUS - x).copied().unwrap_or(0.0);
+                let colour = pixel(colours, xx);
+                let distance: u32 = centre.iter().zip(&colour).map(|(&a, &b)| a.abs_diff(b).pow(2)).sum();
+                let weight = spatial * self.colour_weights.get(distance as usize).copied().unwrap_or(0.0);
+                sums.colour += weight * s;
+                sums.colour_weight += weight;
+                sums.spatial += spatial * s;
+                sums.spatial_weight += spatial;
+            }
+        }
+        sums
+    }
+}
+
+/// exp(−d / 2σ²) for the integer squared RGB distances d below [`COLOUR_TABLE_LEN`].
+fn colour_weight_table() -> Vec<f32> {
+    let inverse = -0.5 / (COLOUR_SIGMA * COLOUR_SIGMA);
+    (0..COLOUR_TABLE_LEN).map(|d| (d as f32 * inverse).exp()).collect()
+}
+
+/// Pixel `x` of an RGB row (black past the row's end).
+#[inline(always)]
+fn pixel(row: &[u8], x: usize) -> [u32; 3] {
+    let rgb = row.get(3 * x..3 * x + 3).unwrap_or(&[0, 0, 0]);
+    std::array::from_fn(|c| u32::from(rgb.get(c).copied().unwrap_or(0)))
+}
+
+/// `out[x]` = `pick` over `padded[x ..= x + 2·RADIUS]`: the nine slices side by side, so the
+/// compiler vectorises it.
+#[allow(clippy::indexing_slicing)] // every slice is cut to `n`, the shortest length, first
+#[inline(always)]
+fn window_extreme(padded: &[f32], out: &mut [f32], pick: impl Fn(f32, f32) -> f32) {
+    let n = padded.len().saturating_sub(2 * RADIUS).min(out.len());
+    let rows: [&[f32]; RING] = std::array::from_fn(|k| &padded[k..k + n]);
+    let out = &mut out[..n];
+    for i in 0..n {
+        out[i] = pick(
+            pick(pick(rows[0][i], rows[1][i]), pick(rows[2][i], rows[3][i])),
+            pick(pick(rows[4][i], rows[5][i]), pick(pick(rows[6][i], rows[7][i]), rows[8][i])),
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const W: usize = 40;
+    const H: usize = 30;
+
+    /// A wall at 2 m left of column `edge` and one at 3 m from it; samples on every third pixel
+    /// of every other row, exact.
+    fn two_walls(edge: usize) -> (Vec<f32>, Vec<f32>) {
+        let truth: Vec<f32> = (0..W * H).map(|i| if i % W < edge { 2.0 } else { 3.0 }).collect();
+        let samples = truth
+            .iter()
+            .enumerate()
+            .map(|(i, &d)| if (i % W).is_multiple_of(3) && (i / W).is_multiple_of(2) { d } else { 0.0 })
+            .collect();
+        (truth, samples)
+    }
+
+    /// Dark left of column `edge`, bright from it, with a little texture on each side.
+    fn two_colours(edge: usize) -> Vec<u8> {
+        (0..W * H)
+            .flat_map(|i| {
+                let texture = ((i * 7) % 5) as u8;
+                let base = if i % W < edge { 40 } else { 200 };
+                [base + texture, base, base - texture]
+            })
+            .collect()
+    }
+
+    /// The pass-through's smooth answer across the step: a ramp from 2 to 3 m over 8 pixels.
+    fn ramp(edge: usize) -> Vec<f32> {
+        (0..W * H).map(|i| 2.0 + ((i % W) as f32 - edge as f32 + 4.0).clamp(0.0, 8.0) / 8.0).collect()
+    }
+
+    fn run(depth: &mut [f32], samples: &[f32], colours: &[u8], gain: f32) -> f32 {
+        let mut edges = ColourEdges::with_max_width(64);
+        let rgb = RgbImage::packed(colours, W as u32, H as u32);
+        edges.apply(depth, &rgb, W, H, gain, |y, out| out.copy_from_slice(&samples[y * W..(y + 1) * W]))
+    }
+
+    fn rmse(a: &[f32], b: &[f32]) -> f32 {
+        (a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>() / a.len() as f32).sqrt()
+    }
+
+    #[test]
+    fn a_colour_edge_at_the_depth_edge_makes_a_step() {
+        let (truth, samples) = two_walls(20);
+        let mut depth = ramp(20);
+        let before = rmse(&depth, &truth);
+        let colour_gain = run(&mut depth, &samples, &two_colours(20), 1.0);
+        assert_eq!(colour_gain, 1.0);
+        // the pixels either side of the edge are on their own wall, not between them
+        for y in 0..H {
+            assert!((depth[y * W + 19] - 2.0).abs() < 0.01, "row {y}: {}", depth[y * W + 19]);
+            assert!((depth[y * W + 20] - 3.0).abs() < 0.01, "row {y}: {}", depth[y * W + 20]);
+        }
+        // pixels whose window holds one wall only (x = 23: samples at 21, 24, 27) keep the ramp
+        assert!(rmse(&depth, &truth) < 0.5 * before, "{} against {before}", rmse(&depth, &truth));
+        // far from the step the window holds one wall: nothing changes there
+        assert_eq!(depth[5 * W + 2], ramp(20)[5 * W + 2]);
+    }
+
+    #[test]
+    fn colour_edges_off_the_depth_edges_are_not_trusted() {
+        // the camera sees the edge 4 pixels right of where the samples have it (depth not
+        // registered to the colour image)
+        let (_, samples) = two_walls(20);
+        let mut depth = ramp(20);
+        assert_eq!(run(&mut depth, &samples, &two_colours(24), 1.0), 0.0);
+        assert_eq!(depth, ramp(20));
+    }
+
+    #[test]
+    fn one_colour_everywhere_tells_nothing() {
+        let (_, samples) = two_walls(20);
+        let mut depth = ramp(20);
+        assert_eq!(run(&mut depth, &samples, &vec![90; 3 * W * H], 1.0), 0.0);
+        assert_eq!(depth, ramp(20));
+    }
+
+    #[test]
+    fn the_pass_through_gain_scales_the_blend_and_zero_does_nothing() {
+        let (_, samples) = two_walls(20);
+        let colours = two_colours(20);
+        let mut none = ramp(20);
+        assert_eq!(run(&mut none, &samples, &colours, 0.0), 0.0);
+        assert_eq!(none, ramp(20));
+        let mut half = ramp(20);
+        run(&mut half, &samples, &colours, 0.5);
+        let mut full = ramp(20);
+        run(&mut full, &samples, &colours, 1.0);
+        let start = ramp(20);
+        for i in [3 * W + 19, 8 * W + 21] {
+            assert!(((half[i] - start[i]) - 0.5 * (full[i] - start[i])).abs() < 1e-5, "pixel {i}");
+        }
+    }
+
+    #[test]
+    fn samples_keep_their_value_and_a_nan_depth_stays_where_it_was() {
+        let (_, samples) = two_walls(20);
+        let mut depth = ramp(20);
+        for (d, &s) in depth.iter_mut().zip(&samples) {
+            if s > 0.0 {
+                *d = s;
+            }
+        }
+        depth[7 * W + 30] = f32::NAN; // far from the step
+        let before = depth.clone();
+        run(&mut depth, &samples, &two_colours(20), 1.0);
+        for (i, (&d, &s)) in depth.iter().zip(&samples).enumerate() {
+            if s > 0.0 {
+                assert_eq!(d, s, "sample {i}");
+            }
+        }
+        assert!(depth[7 * W + 30].is_nan());
+        assert_eq!(depth.iter().filter(|d| d.is_nan()).count(), 1);
+        assert_ne!(depth, before);
+    }
+
+    #[test]
+    fn planes_of_other_sizes_are_left_alone() {
+        let (_, samples) = two_walls(20);
+        let colours = two_colours(20);
+        let mut edges = ColourEdges::with_max_width(64);
+        let mut depth = ramp(20);
+        let small = RgbImage::packed(&colours[..3 * W * (H - 1)], W as u32, H as u32 - 1);
+        let rows = |y: usize, out: &mut [f32]| out.copy_from_slice(&samples[y * W..(y + 1) * W]);
+        assert_eq!(edges.apply(&mut depth, &small, W, H, 1.0, rows), 0.0);
+        assert_eq!(
+            edges.apply(&mut depth[..W * (H - 1)], &RgbImage::packed(&colours, W as u32, H as u32), W, H, 1.0, rows),
+            0.0
+        );
+        let mut narrow = ColourEdges::with_max_width(W - 1);
+        assert_eq!(narrow.apply(&mut depth, &RgbImage::packed(&colours, W as u32, H as u32), W, H, 1.0, rows), 0.0);
+        assert_eq!(depth, ramp(20));
+    }
+
+    /// The case `train/tests/test_pass_through.py` computes with training's copy of the step:
+    /// both must give these numbers (a faint colour edge, so the colour gain is fractional).
+    #[test]
+    fn the_shared_case_gives_trainings_numbers() {
+        let (_, samples) = two_walls(20);
+        let colours: Vec<u8> = (0..W * H)
+            .flat_map(|i| {
+                let texture = ((i * 7) % 5) as u8;
+                let base = if i % W < 20 { 97 } else { 103 };
+                [base + texture, base, base - texture]
+            })
+            .collect();
+        let mut depth: Vec<f32> = (0..W * H)
+            .map(|i| (2.0 + ((i % W) as f64 - 16.0).clamp(0.0, 8.0) / 8.0 + 0.01 * ((i * 5) % 7) as f64) as f32)
+            .collect();
+        let colour_gain = run(&mut depth, &samples, &colours, 0.8);
+        assert!((colour_gain - 0.910_791_9).abs() < 1e-6, "{colour_gain}");
+        let sum: f64 = depth.iter().map(|&d| f64::from(d)).sum();
+        assert!((sum - 3024.5402).abs() < 1e-3, "{sum}");
+        for ((y, x), want) in
+            [((3, 19), 2.273_273_2), ((8, 21), 2.665), ((0, 17), 2.042_030_8), ((29, 22), 2.932_856_6)]
+        {
+            assert!((depth[y * W + x] - want).abs() < 1e-5, "({y}, {x}): {}", depth[y * W + x]);
+        }
+    }
+}
