@@ -24,6 +24,7 @@
 //! Memory: nine rows of samples and of their horizontal window maxima and minima for the
 //! widest sensor, made once; a frame allocates nothing.
 
+use crate::cpu::avx2_available;
 use crate::frame::RgbImage;
 
 /// Relative depth step (window's largest sample / smallest − 1) from which a pixel is blended
@@ -83,9 +84,14 @@ pub struct ColourEdges {
     row_max: Vec<f32>,
     /// Their smallest (`f32::INFINITY` = none).
     row_min: Vec<f32>,
-    /// The 9×9 window's largest and smallest sample around each pixel of the row at hand.
-    window_max: Vec<f32>,
-    window_min: Vec<f32>,
+    /// `RING` rows of bit masks of where the samples are (bit `x % 64` of word `x / 64`), one
+    /// zero word past each row's end.
+    masks: Vec<u64>,
+    /// Words per mask row.
+    words: usize,
+    /// The relative step of the 9×9 window around each pixel of the row at hand (its largest
+    /// sample / its smallest − 1; −1 without samples).
+    steps: Vec<f32>,
     /// One row of samples with `RADIUS` pixels of "none" each side, for the maxima and for
     /// the minima.
     padded_high: Vec<f32>,
@@ -94,6 +100,8 @@ pub struct ColourEdges {
     colour_weights: Vec<f32>,
     /// Rows `0..filled` have been put in the ring.
     filled: usize,
+    /// Whether this CPU runs the AVX2 build (the same arithmetic, 8 lanes).
+    avx2: bool,
 }
 
 impl ColourEdges {
@@ -103,12 +111,14 @@ impl ColourEdges {
             samples: vec![0.0; RING * max_width],
             row_max: vec![0.0; RING * max_width],
             row_min: vec![0.0; RING * max_width],
-            window_max: vec![0.0; max_width],
-            window_min: vec![0.0; max_width],
+            masks: vec![0; RING * (max_width / 64 + 2)],
+            words: max_width / 64 + 2,
+            steps: vec![0.0; max_width],
             padded_high: vec![0.0; max_width + 2 * RADIUS],
             padded_low: vec![f32::INFINITY; max_width + 2 * RADIUS],
             colour_weights: colour_weight_table(),
             filled: 0,
+            avx2: avx2_available(),
         }
     }
 
@@ -134,14 +144,49 @@ impl ColourEdges {
         {
             return 0.0;
         }
-        let colour_gain = self.colour_gain(rgb, w, h, &mut row_samples);
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is true only where the CPU reports AVX2 (`avx2_available`).
+            return unsafe { self.check_and_blend_avx2(depth, rgb, w, h, gain, &mut row_samples) };
+        }
+        self.check_and_blend(depth, rgb, w, h, gain, &mut row_samples)
+    }
+
+    /// [`Self::check_and_blend`] compiled for AVX2 (8 lanes for the window maxima and minima;
+    /// the same values).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn check_and_blend_avx2(
+        &mut self,
+        depth: &mut [f32],
+        rgb: &RgbImage<'_>,
+        w: usize,
+        h: usize,
+        gain: f32,
+        row_samples: &mut impl FnMut(usize, &mut [f32]),
+    ) -> f32 {
+        self.check_and_blend(depth, rgb, w, h, gain, row_samples)
+    }
+
+    #[inline(always)]
+    fn check_and_blend(
+        &mut self,
+        depth: &mut [f32],
+        rgb: &RgbImage<'_>,
+        w: usize,
+        h: usize,
+        gain: f32,
+        row_samples: &mut impl FnMut(usize, &mut [f32]),
+    ) -> f32 {
+        let colour_gain = self.colour_gain(rgb, w, h, row_samples);
         if colour_gain > 0.0 {
-            self.blend(depth, rgb, w, h, gain * colour_gain, &mut row_samples);
+            self.blend(depth, rgb, w, h, gain * colour_gain, row_samples);
         }
         colour_gain
     }
 
     /// The colour gain from the leave-one-out check of every `CHECK_EVERY`-th row's samples.
+    #[inline(always)]
     fn colour_gain(
         &mut self,
         rgb: &RgbImage<'_>,
@@ -156,7 +201,7 @@ impl ColourEdges {
             let own = (y % RING) * w;
             for x in 0..w {
                 let s = self.samples.get(own + x).copied().unwrap_or(0.0);
-                if s <= 0.0 || self.step(x) <= STEP_START {
+                if s <= 0.0 || self.steps.get(x).copied().unwrap_or(-1.0) <= STEP_START {
                     continue;
                 }
                 let sums = self.window_sums(rgb, w, h, x, y, true);
@@ -174,6 +219,7 @@ impl ColourEdges {
     }
 
     /// Every pixel without a sample at a depth step blended by `gain` × its step's ramp.
+    #[inline(always)]
     fn blend(
         &mut self,
         depth: &mut [f32],
@@ -189,10 +235,11 @@ impl ColourEdges {
             let own = (y % RING) * w;
             let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
             for (x, d) in row.iter_mut().enumerate() {
-                let ramp = ((self.step(x) - STEP_START) / (STEP_FULL - STEP_START)).clamp(0.0, 1.0);
-                if ramp <= 0.0 || self.samples.get(own + x).copied().unwrap_or(0.0) > 0.0 {
+                let step = self.steps.get(x).copied().unwrap_or(-1.0);
+                if step <= STEP_START || self.samples.get(own + x).copied().unwrap_or(0.0) > 0.0 {
                     continue;
                 }
+                let ramp = ((step - STEP_START) / (STEP_FULL - STEP_START)).min(1.0);
                 let sums = self.window_sums(rgb, w, h, x, y, false);
                 if sums.colour_weight > MIN_WEIGHT {
                     *d += (gain * ramp) * (sums.colour / sums.colour_weight - *d);
@@ -201,20 +248,8 @@ impl ColourEdges {
         }
     }
 
-    /// The relative step of the window around pixel `x` of the prepared row (0 without
-    /// samples).
+    /// Rings filled up to row `y + RADIUS`, and the window steps of row `y`.
     #[inline(always)]
-    fn step(&self, x: usize) -> f32 {
-        let (high, low) =
-            (self.window_max.get(x).copied().unwrap_or(0.0), self.window_min.get(x).copied().unwrap_or(f32::INFINITY));
-        if low.is_finite() {
-            high / low - 1.0
-        } else {
-            0.0
-        }
-    }
-
-    /// Rings filled up to row `y + RADIUS`, and the window maxima and minima of row `y`.
     fn prepare_row(&mut self, w: usize, h: usize, y: usize, row_samples: &mut impl FnMut(usize, &mut [f32])) {
         while self.filled < h && self.filled <= y + RADIUS {
             let r = self.filled;
@@ -223,24 +258,18 @@ impl ColourEdges {
             }
             self.filled += 1;
         }
-        let first = y.saturating_sub(RADIUS);
-        let last = (y + RADIUS).min(h - 1);
-        let high = self.window_max.get_mut(..w).unwrap_or(&mut []);
-        high.fill(0.0);
-        let low = self.window_min.get_mut(..w).unwrap_or(&mut []);
-        low.fill(f32::INFINITY);
-        for r in first..=last {
-            let slot = (r % RING) * w;
-            let (row_high, row_low) =
-                (self.row_max.get(slot..slot + w).unwrap_or(&[]), self.row_min.get(slot..slot + w).unwrap_or(&[]));
-            for (((hi, lo), &rh), &rl) in high.iter_mut().zip(low.iter_mut()).zip(row_high).zip(row_low) {
-                *hi = hi.max(rh);
-                *lo = lo.min(rl);
-            }
+        // rows past the image's edge repeat its edge row: that changes no maximum or minimum
+        let slots: [usize; RING] = std::array::from_fn(|k| ((y + k).saturating_sub(RADIUS).min(h - 1) % RING) * w);
+        fn rows(ring: &[f32], slots: [usize; RING], w: usize) -> [&[f32]; RING] {
+            slots.map(|slot| ring.get(slot..slot + w).unwrap_or(&[]))
         }
+        let steps = self.steps.get_mut(..w).unwrap_or(&mut []);
+        window_steps(rows(&self.row_max, slots, w), rows(&self.row_min, slots, w), steps);
     }
 
-    /// Row `r`'s samples into its ring slot, with their horizontal window maxima and minima.
+    /// Row `r`'s samples into its ring slot, with their horizontal window maxima and minima and
+    /// their bit mask.
+    #[inline(always)]
     fn fill_row(&mut self, w: usize, r: usize, row_samples: &mut impl FnMut(usize, &mut [f32])) {
         let slot = (r % RING) * w;
         let samples = self.samples.get_mut(slot..slot + w).unwrap_or(&mut []);
@@ -254,24 +283,42 @@ impl ColourEdges {
         }
         self.padded_high.get_mut(RADIUS + w..2 * RADIUS + w).unwrap_or(&mut []).fill(0.0);
         self.padded_low.get_mut(RADIUS + w..2 * RADIUS + w).unwrap_or(&mut []).fill(f32::INFINITY);
-        window_extreme(&self.padded_high, self.row_max.get_mut(slot..slot + w).unwrap_or(&mut []), f32::max);
-        window_extreme(&self.padded_low, self.row_min.get_mut(slot..slot + w).unwrap_or(&mut []), f32::min);
+        window_extreme(&self.padded_high, self.row_max.get_mut(slot..slot + w).unwrap_or(&mut []), larger);
+        window_extreme(&self.padded_low, self.row_min.get_mut(slot..slot + w).unwrap_or(&mut []), smaller);
+        let words = self.words;
+        let mask = self.masks.get_mut((r % RING) * words..(r % RING + 1) * words).unwrap_or(&mut []);
+        mask.fill(0);
+        let samples = self.samples.get(slot..slot + w).unwrap_or(&[]);
+        for (word, chunk) in mask.iter_mut().zip(samples.chunks(64)) {
+            *word = chunk.iter().enumerate().fold(0u64, |m, (k, &s)| m | (u64::from(s > 0.0) << k));
+        }
     }
 
-    /// The window sums around (`x`, `y`), without the pixel's own sample if `leave_out`.
+    /// The window sums around (`x`, `y`), without the pixel's own sample if `leave_out`: each
+    /// of the window's rows visits only its samples, read off the row's bit mask.
+    #[inline(always)]
     fn window_sums(&self, rgb: &RgbImage<'_>, w: usize, h: usize, x: usize, y: usize, leave_out: bool) -> WindowSums {
         let centre = pixel(rgb.row(y), x);
         let mut sums = WindowSums::default();
         let (x0, x1) = (x.saturating_sub(RADIUS), (x + RADIUS).min(w - 1));
+        let (word, shift) = (x0 / 64, x0 % 64);
+        let span = (1u64 << (x1 - x0 + 1)) - 1;
         for r in y.saturating_sub(RADIUS)..=(y + RADIUS).min(h - 1) {
+            let base = (r % RING) * self.words + word;
+            let (low, high) =
+                (self.masks.get(base).copied().unwrap_or(0), self.masks.get(base + 1).copied().unwrap_or(0));
+            // the window's bits from x0 on; the next word's bits shifted in (none when aligned)
+            let mut bits = ((low >> shift) | if shift == 0 { 0 } else { high << (64 - shift) }) & span;
+            if leave_out && r == y {
+                bits &= !(1u64 << (x - x0));
+            }
             let slot = (r % RING) * w;
-            let samples = self.samples.get(slot + x0..=slot + x1).unwrap_or(&[]);
             let colours = rgb.row(r);
             let row_tap = TAPS.get(r + RADIUS - y).copied().unwrap_or(0.0);
-            for (xx, &s) in (x0..=x1).zip(samples) {
-                if s <= 0.0 || (leave_out && r == y && xx == x) {
-                    continue;
-                }
+            while bits != 0 {
+                let xx = x0 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let s = self.samples.get(slot + xx).copied().unwrap_or(0.0);
                 let spatial = row_tap * TAPS.get(xx + RADIUS - x).copied().unwrap_or(0.0);
                 let colour = pixel(colours, xx);
                 let distance: u32 = centre.iter().zip(&colour).map(|(&a, &b)| a.abs_diff(b).pow(2)).sum();
@@ -283,6 +330,26 @@ impl ColourEdges {
             }
         }
         sums
+    }
+}
+
+/// The larger of two samples (never NaN here: a compare, which vectorises, not `f32::max`).
+#[inline(always)]
+fn larger(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The smaller of two samples.
+#[inline(always)]
+fn smaller(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
     }
 }
 
@@ -299,6 +366,28 @@ fn pixel(row: &[u8], x: usize) -> [u32; 3] {
     std::array::from_fn(|c| u32::from(rgb.get(c).copied().unwrap_or(0)))
 }
 
+/// `steps[x]` = the largest of `highs[k][x]` / the smallest of `lows[k][x]` − 1 (−1 where all
+/// lows are infinite: no sample), all nine rows of a pixel at once, so the compiler vectorises
+/// it (a pass per row, keeping the running extremes, compiled to masked stores, slow ones).
+#[allow(clippy::indexing_slicing)] // every row is cut to `n`, the shortest length, first
+#[inline(always)]
+fn window_steps(highs: [&[f32]; RING], lows: [&[f32]; RING], steps: &mut [f32]) {
+    let n = highs.iter().chain(lows.iter()).map(|r| r.len()).fold(steps.len(), usize::min);
+    let (highs, lows) = (highs.map(|r| &r[..n]), lows.map(|r| &r[..n]));
+    let steps = &mut steps[..n];
+    for i in 0..n {
+        let high = nine(larger, highs.map(|r| r[i]));
+        let low = nine(smaller, lows.map(|r| r[i]));
+        steps[i] = high / low - 1.0;
+    }
+}
+
+/// `pick` over nine values, as a tree.
+#[inline(always)]
+fn nine(pick: impl Fn(f32, f32) -> f32, v: [f32; RING]) -> f32 {
+    pick(pick(pick(v[0], v[1]), pick(v[2], v[3])), pick(pick(v[4], v[5]), pick(pick(v[6], v[7]), v[8])))
+}
+
 /// `out[x]` = `pick` over `padded[x ..= x + 2·RADIUS]`: the nine slices side by side, so the
 /// compiler vectorises it.
 #[allow(clippy::indexing_slicing)] // every slice is cut to `n`, the shortest length, first
@@ -308,10 +397,7 @@ fn window_extreme(padded: &[f32], out: &mut [f32], pick: impl Fn(f32, f32) -> f3
     let rows: [&[f32]; RING] = std::array::from_fn(|k| &padded[k..k + n]);
     let out = &mut out[..n];
     for i in 0..n {
-        out[i] = pick(
-            pick(pick(rows[0][i], rows[1][i]), pick(rows[2][i], rows[3][i])),
-            pick(pick(rows[4][i], rows[5][i]), pick(pick(rows[6][i], rows[7][i]), rows[8][i])),
-        );
+        out[i] = nine(&pick, rows.map(|r| r[i]));
     }
 }
 
@@ -477,5 +563,20 @@ mod tests {
         {
             assert!((depth[y * W + x] - want).abs() < 1e-5, "({y}, {x}): {}", depth[y * W + x]);
         }
+    }
+
+    #[test]
+    fn the_avx2_build_gives_the_same_values() {
+        let (_, samples) = two_walls(20);
+        let colours = two_colours(20);
+        let rgb = RgbImage::packed(&colours, W as u32, H as u32);
+        let rows = |y: usize, out: &mut [f32]| out.copy_from_slice(&samples[y * W..(y + 1) * W]);
+        let (mut portable, mut native) = (ramp(20), ramp(20));
+        let mut plain = ColourEdges::with_max_width(64);
+        plain.avx2 = false;
+        let a = plain.apply(&mut portable, &rgb, W, H, 0.9, rows);
+        let avx2 = avx2_available();
+        let b = ColourEdges::with_max_width(64).apply(&mut native, &rgb, W, H, 0.9, rows);
+        assert_eq!((a, portable), (b, native), "avx2 here: {avx2}");
     }
 }
