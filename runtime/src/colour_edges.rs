@@ -26,6 +26,8 @@
 
 use crate::cpu::avx2_available;
 use crate::frame::RgbImage;
+// the spread's binomial taps (σ = √2 pixels) and its window
+use crate::sample_pass_through::{RADIUS, RING, TAPS};
 
 /// Relative depth step (window's largest sample / smallest − 1) from which a pixel is blended
 /// towards the colour-weighted samples.
@@ -51,20 +53,15 @@ const COLOUR_TABLE_LEN: usize = 4096;
 /// Colour weight below which a window's samples give no depth (none of them looks like the
 /// pixel): the pixel keeps the pass-through's value.
 const MIN_WEIGHT: f32 = 1e-6;
-/// The binomial taps of the pass-through's spread (σ = √2 pixels).
-const TAPS: [f32; 9] = [
-    1.0 / 256.0,
-    8.0 / 256.0,
-    28.0 / 256.0,
-    56.0 / 256.0,
-    70.0 / 256.0,
-    56.0 / 256.0,
-    28.0 / 256.0,
-    8.0 / 256.0,
-    1.0 / 256.0,
-];
-const RADIUS: usize = 4;
-const RING: usize = TAPS.len();
+
+/// Writes row `y`'s samples in metres into `out`, 0 where none.
+trait RowSamples: FnMut(usize, &mut [f32]) {}
+impl<F: FnMut(usize, &mut [f32])> RowSamples for F {}
+
+/// The image's width and height, pixels.
+fn size(rgb: &RgbImage<'_>) -> (usize, usize) {
+    (rgb.width as usize, rgb.height as usize)
+}
 
 /// The colour-weighted and the spatial mean of a window's samples, as sums.
 #[derive(Debug, Clone, Copy, Default)]
@@ -122,7 +119,7 @@ impl ColourEdges {
         }
     }
 
-    /// Blends `depth` (`w`×`h`, the pass-through's output) towards the colour-weighted samples
+    /// Blends `depth` (`rgb`'s size, the pass-through's output) towards the colour-weighted samples
     /// at depth steps, by `gain` (the pass-through's) times the colour gain this frame's own
     /// samples give; returns that colour gain (0: nothing done). `row_samples(y, out)` writes
     /// row `y`'s samples in metres, 0 where none. A plane of another size is left alone.
@@ -130,26 +127,19 @@ impl ColourEdges {
         &mut self,
         depth: &mut [f32],
         rgb: &RgbImage<'_>,
-        w: usize,
-        h: usize,
         gain: f32,
         mut row_samples: impl FnMut(usize, &mut [f32]),
     ) -> f32 {
-        if gain <= 0.0
-            || w == 0
-            || w > self.max_width
-            || depth.len() != w * h
-            || rgb.width as usize != w
-            || rgb.height as usize != h
-        {
+        let (w, h) = size(rgb);
+        if gain <= 0.0 || w == 0 || w > self.max_width || depth.len() != w * h {
             return 0.0;
         }
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is true only where the CPU reports AVX2 (`avx2_available`).
-            return unsafe { self.check_and_blend_avx2(depth, rgb, w, h, gain, &mut row_samples) };
+            return unsafe { self.check_and_blend_avx2(depth, rgb, gain, &mut row_samples) };
         }
-        self.check_and_blend(depth, rgb, w, h, gain, &mut row_samples)
+        self.check_and_blend(depth, rgb, gain, &mut row_samples)
     }
 
     /// [`Self::check_and_blend`] compiled for AVX2 (8 lanes for the window maxima and minima;
@@ -160,51 +150,36 @@ impl ColourEdges {
         &mut self,
         depth: &mut [f32],
         rgb: &RgbImage<'_>,
-        w: usize,
-        h: usize,
         gain: f32,
-        row_samples: &mut impl FnMut(usize, &mut [f32]),
+        rows: &mut impl RowSamples,
     ) -> f32 {
-        self.check_and_blend(depth, rgb, w, h, gain, row_samples)
+        self.check_and_blend(depth, rgb, gain, rows)
     }
 
     #[inline(always)]
-    fn check_and_blend(
-        &mut self,
-        depth: &mut [f32],
-        rgb: &RgbImage<'_>,
-        w: usize,
-        h: usize,
-        gain: f32,
-        row_samples: &mut impl FnMut(usize, &mut [f32]),
-    ) -> f32 {
-        let colour_gain = self.colour_gain(rgb, w, h, row_samples);
+    fn check_and_blend(&mut self, depth: &mut [f32], rgb: &RgbImage<'_>, gain: f32, rows: &mut impl RowSamples) -> f32 {
+        let colour_gain = self.colour_gain(rgb, rows);
         if colour_gain > 0.0 {
-            self.blend(depth, rgb, w, h, gain * colour_gain, row_samples);
+            self.blend(depth, rgb, gain * colour_gain, rows);
         }
         colour_gain
     }
 
     /// The colour gain from the leave-one-out check of every `CHECK_EVERY`-th row's samples.
     #[inline(always)]
-    fn colour_gain(
-        &mut self,
-        rgb: &RgbImage<'_>,
-        w: usize,
-        h: usize,
-        row_samples: &mut impl FnMut(usize, &mut [f32]),
-    ) -> f32 {
+    fn colour_gain(&mut self, rgb: &RgbImage<'_>, rows: &mut impl RowSamples) -> f32 {
+        let (w, h) = size(rgb);
         let (mut colour_error, mut spatial_error) = (0.0f64, 0.0f64);
         self.filled = 0;
         for y in (0..h).step_by(CHECK_EVERY) {
-            self.prepare_row(w, h, y, row_samples);
+            self.prepare_row(w, h, y, rows);
             let own = (y % RING) * w;
             for x in 0..w {
                 let s = self.samples.get(own + x).copied().unwrap_or(0.0);
                 if s <= 0.0 || self.steps.get(x).copied().unwrap_or(-1.0) <= STEP_START {
                     continue;
                 }
-                let sums = self.window_sums(rgb, w, h, x, y, true);
+                let sums = self.window_sums(rgb, x, y, true);
                 if sums.colour_weight > MIN_WEIGHT && sums.spatial_weight > 0.0 {
                     colour_error += f64::from((sums.colour / sums.colour_weight - s).abs());
                     spatial_error += f64::from((sums.spatial / sums.spatial_weight - s).abs());
@@ -220,18 +195,11 @@ impl ColourEdges {
 
     /// Every pixel without a sample at a depth step blended by `gain` × its step's ramp.
     #[inline(always)]
-    fn blend(
-        &mut self,
-        depth: &mut [f32],
-        rgb: &RgbImage<'_>,
-        w: usize,
-        h: usize,
-        gain: f32,
-        row_samples: &mut impl FnMut(usize, &mut [f32]),
-    ) {
+    fn blend(&mut self, depth: &mut [f32], rgb: &RgbImage<'_>, gain: f32, rows: &mut impl RowSamples) {
+        let (w, h) = size(rgb);
         self.filled = 0;
         for y in 0..h {
-            self.prepare_row(w, h, y, row_samples);
+            self.prepare_row(w, h, y, rows);
             let own = (y % RING) * w;
             let row = depth.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
             for (x, d) in row.iter_mut().enumerate() {
@@ -240,7 +208,7 @@ impl ColourEdges {
                     continue;
                 }
                 let ramp = ((step - STEP_START) / (STEP_FULL - STEP_START)).min(1.0);
-                let sums = self.window_sums(rgb, w, h, x, y, false);
+                let sums = self.window_sums(rgb, x, y, false);
                 if sums.colour_weight > MIN_WEIGHT {
                     *d += (gain * ramp) * (sums.colour / sums.colour_weight - *d);
                 }
@@ -250,30 +218,30 @@ impl ColourEdges {
 
     /// Rings filled up to row `y + RADIUS`, and the window steps of row `y`.
     #[inline(always)]
-    fn prepare_row(&mut self, w: usize, h: usize, y: usize, row_samples: &mut impl FnMut(usize, &mut [f32])) {
+    fn prepare_row(&mut self, w: usize, h: usize, y: usize, rows: &mut impl RowSamples) {
         while self.filled < h && self.filled <= y + RADIUS {
             let r = self.filled;
             if r + RADIUS >= y {
-                self.fill_row(w, r, row_samples);
+                self.fill_row(w, r, rows);
             }
             self.filled += 1;
         }
         // rows past the image's edge repeat its edge row: that changes no maximum or minimum
         let slots: [usize; RING] = std::array::from_fn(|k| ((y + k).saturating_sub(RADIUS).min(h - 1) % RING) * w);
-        fn rows(ring: &[f32], slots: [usize; RING], w: usize) -> [&[f32]; RING] {
+        fn ring_rows(ring: &[f32], slots: [usize; RING], w: usize) -> [&[f32]; RING] {
             slots.map(|slot| ring.get(slot..slot + w).unwrap_or(&[]))
         }
         let steps = self.steps.get_mut(..w).unwrap_or(&mut []);
-        window_steps(rows(&self.row_max, slots, w), rows(&self.row_min, slots, w), steps);
+        window_steps(ring_rows(&self.row_max, slots, w), ring_rows(&self.row_min, slots, w), steps);
     }
 
     /// Row `r`'s samples into its ring slot, with their horizontal window maxima and minima and
     /// their bit mask.
     #[inline(always)]
-    fn fill_row(&mut self, w: usize, r: usize, row_samples: &mut impl FnMut(usize, &mut [f32])) {
+    fn fill_row(&mut self, w: usize, r: usize, rows: &mut impl RowSamples) {
         let slot = (r % RING) * w;
         let samples = self.samples.get_mut(slot..slot + w).unwrap_or(&mut []);
-        row_samples(r, samples);
+        rows(r, samples);
         // padded with "none" each side: 0 for the maxima, infinity for the minima
         let high = self.padded_high.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
         high.copy_from_slice(samples);
@@ -297,7 +265,8 @@ impl ColourEdges {
     /// The window sums around (`x`, `y`), without the pixel's own sample if `leave_out`: each
     /// of the window's rows visits only its samples, read off the row's bit mask.
     #[inline(always)]
-    fn window_sums(&self, rgb: &RgbImage<'_>, w: usize, h: usize, x: usize, y: usize, leave_out: bool) -> WindowSums {
+    fn window_sums(&self, rgb: &RgbImage<'_>, x: usize, y: usize, leave_out: bool) -> WindowSums {
+        let (w, h) = size(rgb);
         let centre = pixel(rgb.row(y), x);
         let mut sums = WindowSums::default();
         let (x0, x1) = (x.saturating_sub(RADIUS), (x + RADIUS).min(w - 1));
@@ -439,7 +408,7 @@ mod tests {
     fn run(depth: &mut [f32], samples: &[f32], colours: &[u8], gain: f32) -> f32 {
         let mut edges = ColourEdges::with_max_width(64);
         let rgb = RgbImage::packed(colours, W as u32, H as u32);
-        edges.apply(depth, &rgb, W, H, gain, |y, out| out.copy_from_slice(&samples[y * W..(y + 1) * W]))
+        edges.apply(depth, &rgb, gain, |y, out| out.copy_from_slice(&samples[y * W..(y + 1) * W]))
     }
 
     fn rmse(a: &[f32], b: &[f32]) -> f32 {
@@ -529,13 +498,13 @@ mod tests {
         let mut depth = ramp(20);
         let small = RgbImage::packed(&colours[..3 * W * (H - 1)], W as u32, H as u32 - 1);
         let rows = |y: usize, out: &mut [f32]| out.copy_from_slice(&samples[y * W..(y + 1) * W]);
-        assert_eq!(edges.apply(&mut depth, &small, W, H, 1.0, rows), 0.0);
+        assert_eq!(edges.apply(&mut depth, &small, 1.0, rows), 0.0);
         assert_eq!(
-            edges.apply(&mut depth[..W * (H - 1)], &RgbImage::packed(&colours, W as u32, H as u32), W, H, 1.0, rows),
+            edges.apply(&mut depth[..W * (H - 1)], &RgbImage::packed(&colours, W as u32, H as u32), 1.0, rows),
             0.0
         );
         let mut narrow = ColourEdges::with_max_width(W - 1);
-        assert_eq!(narrow.apply(&mut depth, &RgbImage::packed(&colours, W as u32, H as u32), W, H, 1.0, rows), 0.0);
+        assert_eq!(narrow.apply(&mut depth, &RgbImage::packed(&colours, W as u32, H as u32), 1.0, rows), 0.0);
         assert_eq!(depth, ramp(20));
     }
 
@@ -574,9 +543,9 @@ mod tests {
         let (mut portable, mut native) = (ramp(20), ramp(20));
         let mut plain = ColourEdges::with_max_width(64);
         plain.avx2 = false;
-        let a = plain.apply(&mut portable, &rgb, W, H, 0.9, rows);
+        let a = plain.apply(&mut portable, &rgb, 0.9, rows);
         let avx2 = avx2_available();
-        let b = ColourEdges::with_max_width(64).apply(&mut native, &rgb, W, H, 0.9, rows);
+        let b = ColourEdges::with_max_width(64).apply(&mut native, &rgb, 0.9, rows);
         assert_eq!((a, portable), (b, native), "avx2 here: {avx2}");
     }
 }

@@ -88,7 +88,7 @@ pub const HOLE_FADE: f32 = 8.0;
 pub const SPREAD_EPS: f32 = 0.02;
 /// The separable binomial filter (σ = √2 pixels; the 5-tap one, σ = 1, was 0.2–1.1 % worse
 /// in RMSE on the training sequences with clean 7 % and stereo input).
-const TAPS: [f32; 9] = [
+pub(crate) const TAPS: [f32; 9] = [
     1.0 / 256.0,
     8.0 / 256.0,
     28.0 / 256.0,
@@ -99,8 +99,8 @@ const TAPS: [f32; 9] = [
     8.0 / 256.0,
     1.0 / 256.0,
 ];
-const RADIUS: usize = 4;
-const RING: usize = TAPS.len();
+pub(crate) const RADIUS: usize = 4;
+pub(crate) const RING: usize = TAPS.len();
 /// The median is read off a histogram of relative residuals below [`GATE_NONE`] (one more bin
 /// counts the rest): exact enough for the gain, with no buffer the size of the image.
 const BINS: usize = 200;
@@ -196,27 +196,19 @@ impl SamplePassThrough {
         if w == 0 || h == 0 || w > self.max_width || depth.len() != w * h {
             return PassThroughStats::NO_SAMPLES;
         }
-        let mut stats = self.gate_and_spread_here(depth, sparse, w, h);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `avx2` is true only where the CPU reports AVX2 (`avx2_available`).
+        let mut stats = if self.avx2 {
+            unsafe { self.gate_and_spread_avx2(depth, sparse, w, h) }
+        } else {
+            self.gate_and_spread(depth, sparse, w, h)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let mut stats = self.gate_and_spread(depth, sparse, w, h);
         if stats.gain > 0.0 {
-            stats.colour_gain = self.edges.apply(depth, rgb, w, h, stats.gain, |y, out| sample_row(sparse, y, out));
+            stats.colour_gain = self.edges.apply(depth, rgb, stats.gain, |y, out| sample_row(sparse, y, out));
         }
         stats
-    }
-
-    /// [`Self::gate_and_spread`] in the build this CPU runs.
-    fn gate_and_spread_here(
-        &mut self,
-        depth: &mut [f32],
-        sparse: &SparseDepth<'_>,
-        w: usize,
-        h: usize,
-    ) -> PassThroughStats {
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: `avx2` is true only where the CPU reports AVX2 (`avx2_available`).
-            return unsafe { self.gate_and_spread_avx2(depth, sparse, w, h) };
-        }
-        self.gate_and_spread(depth, sparse, w, h)
     }
 
     /// [`Self::gate_and_spread`] compiled for AVX2: its loops vectorise 8 lanes wide instead
