@@ -205,7 +205,7 @@ impl SamplePassThrough {
         };
         #[cfg(not(target_arch = "x86_64"))]
         let mut stats = self.gate_and_spread(depth, sparse, w, h);
-        if stats.gain > 0.0 {
+        if stats.gain > 0.0 && (rgb.width, rgb.height) == (sparse.width, sparse.height) {
             stats.colour_gain = self.edges.apply(depth, rgb, stats.gain, |y, out| sample_row(sparse, y, out));
         }
         stats
@@ -509,6 +509,38 @@ mod tests {
     /// One colour everywhere: colour tells no edge, so the depth edges from colour do nothing.
     fn grey(w: u32, h: u32) -> Vec<u8> {
         vec![128; 3 * (w * h) as usize]
+    }
+
+    #[test]
+    fn an_image_of_another_shape_gets_no_depth_edges_from_colour() {
+        // two walls whose colours differ, seen by an image of the samples' pixel count but
+        // transposed: the colour step must not read it as if it were the samples' geometry
+        let (w, h) = (40usize, 30usize);
+        let samples: Vec<f32> = (0..w * h)
+            .map(|i| {
+                if (i % w).is_multiple_of(3) && (i / w).is_multiple_of(2) {
+                    if i % w < 20 {
+                        2.0
+                    } else {
+                        3.0
+                    }
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let colours: Vec<u8> =
+            (0..w * h).flat_map(|i| if i % w < 20 { [40, 40, 40] } else { [200, 200, 200] }).collect();
+        let sparse = SparseDepth::packed_f32(&samples, w as u32, h as u32);
+        let mut pass = SamplePassThrough::with_max_width(64);
+        // the net's smooth answer: a ramp from one wall to the other over 8 pixels
+        let ramp: Vec<f32> = (0..w * h).map(|i| 2.0 + ((i % w) as f32 - 16.0).clamp(0.0, 8.0) / 8.0).collect();
+        let mut registered = ramp.clone();
+        let stats = pass.apply(&mut registered, &sparse, &RgbImage::packed(&colours, w as u32, h as u32));
+        assert!(stats.gain == 1.0 && stats.colour_gain > 0.0, "{stats:?}");
+        let mut transposed = ramp.clone();
+        let stats = pass.apply(&mut transposed, &sparse, &RgbImage::packed(&colours, h as u32, w as u32));
+        assert!(stats.gain == 1.0 && stats.colour_gain == 0.0, "{stats:?}");
     }
 
     /// A plane at 2 m, samples at 2.02 m (1 % off) on every third column of every other row.
