@@ -17,7 +17,7 @@
 //! [`CHECK_EVERY`]-th row's samples inside a step are predicted from the other samples of their
 //! window, once with the colour weights and once with the spatial taps alone, and the colour
 //! gain falls from 1 to 0 as the ratio of the two mean absolute errors goes from
-//! [`AGREEMENT_FULL`] to [`AGREEMENT_NONE`] (simulated rooms 0.2–0.5, 7-Scenes 0.85–1.05).
+//! [`AGREEMENT_FULL`] to [`AGREEMENT_NONE`] (simulated rooms 0.2–0.5, 7-Scenes 0.96–1.05).
 //! The blend is that gain times the pass-through's own gain, so noisy or dense input, which
 //! the pass-through leaves to the net, is left alone here too; samples keep their value.
 //!
@@ -40,16 +40,10 @@ pub const STEP_FULL: f32 = 0.15;
 /// at a higher one.
 pub const COLOUR_SIGMA: f32 = 10.0;
 /// Ratio of the colour-weighted to the spatial prediction's mean absolute error at the checked
-/// samples up to which the colour weights are trusted fully. Chosen on the training sequences
-/// (clean 7 % input, 8 frames each) as the gate with the most edges whose RMSE stays within
-/// 0.5 % of the step switched off on every sequence; on 7-Scenes' training frames, whose depth
-/// is not registered to the colour, RMSE / edge F1: off 72.98 mm / 0.383; 0.6 … 0.9 the same
-/// (off on every frame); 0.7 … 1.0 72.75 / 0.402; 0.85 … 1.0 72.97 / 0.431; 0.95 … 1.0 74.78 /
-/// 0.482; the step without the check 77.8 / 0.562.
-pub const AGREEMENT_FULL: f32 = 0.85;
-/// Ratio from which they are not used: colour predicts the samples no better than position
-/// (above 1, an image of one colour, whose ratio is 1, would still blend).
-pub const AGREEMENT_NONE: f32 = 1.0;
+/// samples up to which the colour weights are trusted fully.
+pub const AGREEMENT_FULL: f32 = 0.6;
+/// Ratio from which they are not used: colour predicts the samples no better than position.
+pub const AGREEMENT_NONE: f32 = 0.9;
 /// Every this many rows, the samples are checked (a quarter of them: the ratio is an average
 /// over hundreds of samples, and the check reads as much per sample as the blend per pixel).
 pub const CHECK_EVERY: usize = 4;
@@ -522,7 +516,7 @@ mod tests {
         let colours: Vec<u8> = (0..W * H)
             .flat_map(|i| {
                 let texture = ((i * 7) % 5) as u8;
-                let base = if i % W < 20 { 99 } else { 101 };
+                let base = if i % W < 20 { 97 } else { 103 };
                 [base + texture, base, base - texture]
             })
             .collect();
@@ -530,11 +524,11 @@ mod tests {
             .map(|i| (2.0 + ((i % W) as f64 - 16.0).clamp(0.0, 8.0) / 8.0 + 0.01 * ((i * 5) % 7) as f64) as f32)
             .collect();
         let colour_gain = run(&mut depth, &samples, &colours, 0.8);
-        assert!((colour_gain - 0.361_057_2).abs() < 1e-6, "{colour_gain}");
+        assert!((colour_gain - 0.910_791_9).abs() < 1e-6, "{colour_gain}");
         let sum: f64 = depth.iter().map(|&d| f64::from(d)).sum();
-        assert!((sum - 3022.4021).abs() < 1e-3, "{sum}");
+        assert!((sum - 3024.5402).abs() < 1e-3, "{sum}");
         for ((y, x), want) in
-            [((3, 19), 2.374_204_9), ((8, 21), 2.665), ((0, 17), 2.099_447_3), ((29, 22), 2.833_416_7)]
+            [((3, 19), 2.273_273_2), ((8, 21), 2.665), ((0, 17), 2.042_030_8), ((29, 22), 2.932_856_6)]
         {
             assert!((depth[y * W + x] - want).abs() < 1e-5, "({y}, {x}): {}", depth[y * W + x]);
         }

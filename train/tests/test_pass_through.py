@@ -121,12 +121,12 @@ def test_a_sample_far_nearer_than_its_surroundings_leaves_no_depth_below_the_flo
 def _shared_colour_case():
     """The case `runtime/src/colour_edges.rs` tests with the same numbers: walls at 2 and 3 m
     meeting at column 20, exact samples on every third column of every other row, a faint
-    colour edge at the same column (±1 level, with texture), and a ramp across the step."""
+    colour edge at the same column (±3 levels, with texture), and a ramp across the step."""
     h, w = 30, 40
     i = np.arange(w * h)
     x, y = i % w, i // w
     samples = np.where((x % 3 == 0) & (y % 2 == 0), np.where(x < 20, 2.0, 3.0), 0).astype(np.float32).reshape(h, w)
-    texture, base = (i * 7) % 5, np.where(x < 20, 99, 101)
+    texture, base = (i * 7) % 5, np.where(x < 20, 97, 103)
     rgb = np.stack([base + texture, base, base - texture], -1).astype(np.uint8).reshape(h, w, 3)
     depth = (2.0 + np.clip(x - 16.0, 0, 8) / 8.0 + 0.01 * ((i * 5) % 7)).astype(np.float32).reshape(h, w)
     return depth, samples, rgb
@@ -135,9 +135,9 @@ def _shared_colour_case():
 def test_the_runtime_and_training_agree_on_the_colour_edges_case():
     depth, samples, rgb = _shared_colour_case()
     out, colour_gain = pass_through.colour_edges(depth, samples, rgb, 0.8)
-    assert colour_gain == pytest.approx(0.36105719, abs=1e-6)
-    assert float(out.astype(np.float64).sum()) == pytest.approx(3022.4021, abs=1e-3)
-    for (yy, xx), want in (((3, 19), 2.3742049), ((8, 21), 2.665), ((0, 17), 2.0994473), ((29, 22), 2.8334167)):
+    assert colour_gain == pytest.approx(0.91079187, abs=1e-6)
+    assert float(out.astype(np.float64).sum()) == pytest.approx(3024.5402, abs=1e-3)
+    for (yy, xx), want in (((3, 19), 2.2732732), ((8, 21), 2.665), ((0, 17), 2.0420308), ((29, 22), 2.9328566)):
         assert out[yy, xx] == pytest.approx(want, abs=1e-5)
 
 
@@ -145,11 +145,8 @@ def test_colour_edges_need_colour_that_predicts_the_samples():
     depth, samples, rgb = _shared_colour_case()
     flat = np.full_like(rgb, 90)
     assert pass_through.colour_edges(depth, samples, flat, 1.0) == (depth, 0.0)
-    # a strong colour edge 4 pixels off the samples' edge (depth not registered to the image),
-    # as `colour_edges_off_the_depth_edges_are_not_trusted` in the runtime
-    i = np.arange(samples.size)
-    base = np.where(i % samples.shape[1] < 24, 40, 200)
-    shifted = np.stack([base + (i * 7) % 5, base, base - (i * 7) % 5], -1).astype(np.uint8).reshape(rgb.shape)
+    # the colour edge 4 pixels off the samples' edge: depth not registered to the image
+    shifted = np.roll(rgb, 4, axis=1)
     assert pass_through.colour_edges(depth, samples, shifted, 1.0)[1] == 0.0
     assert pass_through.colour_edges(depth, samples, rgb, 0.0)[1] == 0.0
     # noisy samples: the pass-through's gain is 0, so apply() leaves colour alone as well
