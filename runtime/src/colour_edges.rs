@@ -40,7 +40,11 @@ pub const STEP_FULL: f32 = 0.15;
 /// at a higher one.
 pub const COLOUR_SIGMA: f32 = 10.0;
 /// Ratio of the colour-weighted to the spatial prediction's mean absolute error at the checked
-/// samples up to which the colour weights are trusted fully.
+/// samples up to which the colour weights are trusted fully. A looser gate, 0.85 … 1, picked on
+/// the training sequences (7-Scenes' training frames: RMSE 72.98 → 72.97 mm, edge F1 0.383 →
+/// 0.429), raised the RMSE of the held-out real frames for their edges (7-Scenes validation
+/// 52.46 → 53.57 mm, fr1_xyz 25.37 → 25.97, both then above IP-Basic's; the KITTI frame 1225 →
+/// 1304) and was not kept.
 pub const AGREEMENT_FULL: f32 = 0.6;
 /// Ratio from which they are not used: colour predicts the samples no better than position.
 pub const AGREEMENT_NONE: f32 = 0.9;
