@@ -811,18 +811,18 @@ mod tests {
         let (w, h) = (40, 30);
         let (depth, samples) = accurate(w, h);
         let (banded_depth, banded_samples) = banded(w, h, 5..25);
+        let colours = grey(w as u32, h as u32);
+        let rgb = RgbImage::packed(&colours, w as u32, h as u32);
         for (depth, samples) in [(depth, samples), (banded_depth, banded_samples)] {
             let depth: Vec<f32> = depth.iter().enumerate().map(|(i, &d)| d + (i % 13) as f32 * 0.003).collect();
             let sparse = SparseDepth::packed_f32(&samples, w as u32, h as u32);
             let mut portable = SamplePassThrough::with_max_width(64);
             portable.avx2 = false;
             let mut a = depth.clone();
-            let stats_a =
-                portable.apply(&mut a, &sparse, &RgbImage::packed(&grey(w as u32, h as u32), w as u32, h as u32));
+            let stats_a = portable.apply(&mut a, &sparse, &rgb);
             let mut native = SamplePassThrough::with_max_width(64);
             let mut b = depth.clone();
-            let stats_b =
-                native.apply(&mut b, &sparse, &RgbImage::packed(&grey(w as u32, h as u32), w as u32, h as u32));
+            let stats_b = native.apply(&mut b, &sparse, &rgb);
             assert_eq!((stats_a, a), (stats_b, b), "avx2 here: {}", native.avx2);
         }
     }

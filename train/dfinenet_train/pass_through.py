@@ -134,7 +134,7 @@ def colour_edges(depth: np.ndarray, sparse: np.ndarray, rgb: np.ndarray, gain: f
             if (dy, dx) != (0, 0):
                 for total, term in zip(loo, terms):
                     total += term
-    step = np.where(np.isfinite(low), high / np.where(np.isfinite(low), low, 1) - 1, 0).astype(np.float32)
+    step = (high / low - 1).astype(np.float32)  # no sample in the window: 0 / ∞ − 1 = −1, as the runtime
     checked = valid & (step > STEP_START) & (loo[1] > MIN_WEIGHT) & (loo[3] > 0)
     checked[np.arange(h) % CHECK_EVERY != 0] = False
     spatial_error = np.abs(loo[2][checked] / loo[3][checked] - s[checked]).astype(np.float64).sum()
