@@ -177,7 +177,7 @@ lines += [
     "",
     "| engine | GFLOP/s at p50 | % of peak |",
     "|---|---:|---:|",
-    f"| ours (tract 0.23.10), graphs only | {g['ours_graphs_p50']:.1f} | {100 * g['ours_graphs_p50'] / peak['peak_gflops']:.0f} % |",
+    f"| ours (tract 0.23.12), graphs only | {g['ours_graphs_p50']:.1f} | {100 * g['ours_graphs_p50'] / peak['peak_gflops']:.0f} % |",
     f"| ORT sequential | {g['ort_sequential_p50']:.1f} | {100 * g['ort_sequential_p50'] / peak['peak_gflops']:.0f} % |",
     f"| ORT concurrent | {g['ort_concurrent_p50']:.1f} | {100 * g['ort_concurrent_p50'] / peak['peak_gflops']:.0f} % |",
     "",

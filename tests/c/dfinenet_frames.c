@@ -9,7 +9,8 @@
  * whose order depends on std's per-process random seed).
  *
  * usage: dfinenet_frames DEPTH.onnx POSE.onnx W H SCALE RGB0 DEPTH0 RGB1 DEPTH1 N [XTREE]
- * prints: "frames N high_water BYTES overflows COUNT"
+ * prints: "frames N high_water BYTES overflows COUNT loop_start_high_water BYTES", the last the
+ * fixed memory's high-water mark right before the frame loop (after the engine's warm-up)
  */
 #include "dfinenet.h"
 #include "test_support.h"
@@ -51,6 +52,8 @@ int main(int argc, char **argv) {
     }
     float *out = (float *)malloc(sizeof(float) * w * h); /* made once, before the frame loop */
     dfn_frame_result result;
+    dfn_memory_stats at_loop_start;
+    dfn_memory_stats_get(&at_loop_start);
     dump_heap_tree(xtree, "before");
     for (long k = 0; k < frames; k++) {
         dfn_frame frame = {0};
@@ -79,8 +82,9 @@ int main(int argc, char **argv) {
     dump_heap_tree(xtree, "after");
     dfn_memory_stats m;
     dfn_memory_stats_get(&m);
-    printf("frames %ld high_water %llu overflows %llu\n", frames, (unsigned long long)m.high_water_bytes,
-           (unsigned long long)m.overflow_allocations);
+    printf("frames %ld high_water %llu overflows %llu loop_start_high_water %llu\n", frames,
+           (unsigned long long)m.high_water_bytes, (unsigned long long)m.overflow_allocations,
+           (unsigned long long)at_loop_start.high_water_bytes);
     dfn_engine_free(engine);
     free(out);
     for (int i = 0; i < 2; i++) {

@@ -139,7 +139,7 @@ fn c_and_cpp_programs_match_the_rust_api_and_pass_sanitizers_and_valgrind() {
     // valgrind: any memory error or definite/indirect leak fails the run
     let exe = dir.path().join("roundtrip_0");
     let out_file = dir.path().join("out_valgrind.bin");
-    let output = run(Command::new("valgrind")
+    let output = run(valgrind()
         .args(["--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect", "--quiet"])
         .arg(&exe)
         .args(program_args(&out_file)));
@@ -164,6 +164,13 @@ fn the_header_stands_alone_and_links_from_two_translation_units() {
         let out = run(&mut Command::new(&exe));
         assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), env!("CARGO_PKG_VERSION"));
     }
+}
+
+/// valgrind with the suppressions of `tests/c/valgrind.supp` (what each one silences and why).
+fn valgrind() -> Command {
+    let mut cmd = Command::new("valgrind");
+    cmd.arg(format!("--suppressions={}", workspace().join("tests/c/valgrind.supp").display()));
+    cmd
 }
 
 /// valgrind's "total heap usage: A allocs, F frees, …" of a run.
@@ -207,7 +214,7 @@ fn c_frame_loop_heap_allocations_do_not_grow_with_frames_under_valgrind() {
         .iter()
         .map(|frames| {
             let prefix = dir.path().join(format!("heap{frames}"));
-            let out = run(Command::new("valgrind")
+            let out = run(valgrind()
                 .args(["--error-exitcode=99", "--leak-check=no", "--xtree-memory=full"])
                 .arg(format!("--xtree-memory-file={}", dir.path().join(format!("end{frames}.kcg")).display()))
                 .arg(&exe)
@@ -225,9 +232,22 @@ fn c_frame_loop_heap_allocations_do_not_grow_with_frames_under_valgrind() {
             loop_counts[0], loop_counts[1]
         );
     }
-    let high_water = |s: &str| s.split_whitespace().nth(3).unwrap().to_owned();
-    assert!(runs[0].2.ends_with("overflows 0") && runs[1].2.ends_with("overflows 0"), "{runs:?}");
-    assert_eq!(high_water(&runs[0].2), high_water(&runs[1].2), "high-water mark grew with frames");
+    // The fixed memory's high-water mark after the loop equals the one at its start, in each
+    // run. Not compared across the two runs: where model loading leaves its blocks varies from
+    // process to process by a few hundred bytes (the hash-map order below).
+    for (_, _, footprint) in &runs {
+        let field = |name: &str| {
+            let words: Vec<&str> = footprint.split_whitespace().collect();
+            let at = words.iter().position(|w| *w == name).unwrap_or_else(|| panic!("no {name} in {footprint:?}"));
+            words[at + 1].to_owned()
+        };
+        assert_eq!(field("overflows"), "0", "{footprint}");
+        assert_eq!(
+            field("high_water"),
+            field("loop_start_high_water"),
+            "high-water mark grew in the frame loop: {footprint}"
+        );
+    }
     for (frames, (loop_counts, _, _)) in [K, 2 * K].iter().zip(&runs) {
         assert_eq!(loop_counts[0], loop_counts[1], "{frames} frames allocated or freed on the heap: {loop_counts:?}");
     }
