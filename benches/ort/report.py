@@ -32,6 +32,18 @@ seq, conc = ort["sequential_2_threads"]["frame"], ort["concurrent_2x1_thread"]["
 best = min((seq, conc), key=lambda f: f["p50_ms"])
 rf = ours["rust_flat"]
 commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip() or "unknown"
+
+
+def locked_version(crate: str) -> str:
+    """The version of `crate` in the workspace's Cargo.lock (what the binaries were built with)."""
+    lock = (Path(__file__).resolve().parents[2] / "Cargo.lock").read_text().split("[[package]]")
+    for entry in lock:
+        if f'name = "{crate}"\n' in entry:
+            return entry.split('version = "', 1)[1].split('"', 1)[0]
+    return "unknown"
+
+
+tract_version = locked_version("tract-core")
 report = {
     "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
     "commit": commit,
@@ -177,7 +189,7 @@ lines += [
     "",
     "| engine | GFLOP/s at p50 | % of peak |",
     "|---|---:|---:|",
-    f"| ours (tract 0.23.12), graphs only | {g['ours_graphs_p50']:.1f} | {100 * g['ours_graphs_p50'] / peak['peak_gflops']:.0f} % |",
+    f"| ours (tract {tract_version}), graphs only | {g['ours_graphs_p50']:.1f} | {100 * g['ours_graphs_p50'] / peak['peak_gflops']:.0f} % |",
     f"| ORT sequential | {g['ort_sequential_p50']:.1f} | {100 * g['ort_sequential_p50'] / peak['peak_gflops']:.0f} % |",
     f"| ORT concurrent | {g['ort_concurrent_p50']:.1f} | {100 * g['ort_concurrent_p50'] / peak['peak_gflops']:.0f} % |",
     "",
