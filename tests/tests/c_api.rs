@@ -236,10 +236,10 @@ fn c_frame_loop_heap_allocations_do_not_grow_with_frames_under_valgrind() {
     // run. Not compared across the two runs: where model loading leaves its blocks varies from
     // process to process by a few hundred bytes (the hash-map order below).
     for (_, _, footprint) in &runs {
+        let words: Vec<&str> = footprint.split_whitespace().collect();
         let field = |name: &str| {
-            let words: Vec<&str> = footprint.split_whitespace().collect();
             let at = words.iter().position(|w| *w == name).unwrap_or_else(|| panic!("no {name} in {footprint:?}"));
-            words[at + 1].to_owned()
+            words[at + 1]
         };
         assert_eq!(field("overflows"), "0", "{footprint}");
         assert_eq!(
