@@ -12,6 +12,7 @@ import json
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -36,11 +37,8 @@ commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=
 
 def locked_version(crate: str) -> str:
     """The version of `crate` in the workspace's Cargo.lock (what the binaries were built with)."""
-    lock = (Path(__file__).resolve().parents[2] / "Cargo.lock").read_text().split("[[package]]")
-    for entry in lock:
-        if f'name = "{crate}"\n' in entry:
-            return entry.split('version = "', 1)[1].split('"', 1)[0]
-    return "unknown"
+    lock = tomllib.loads((Path(__file__).resolve().parents[2] / "Cargo.lock").read_text())
+    return next((p["version"] for p in lock["package"] if p["name"] == crate), "unknown")
 
 
 tract_version = locked_version("tract-core")
