@@ -33,6 +33,18 @@ fi
 # fuzz-only packages (libfuzzer-sys, pinned in fuzz/Cargo.toml, and its own dependencies).
 cp Cargo.lock fuzz/Cargo.lock
 
+# Cargo keys the artifacts of path packages (ours, and the patched tract-extra that tract-onnx
+# depends on) by the checkout's path, so every clone at a new path would add a full
+# instrumented build beside the old ones and fill the disk. The directory remembers the
+# checkout it was built from and starts empty for another one.
+stamp="$CARGO_TARGET_DIR/dfinenet-checkout"
+if [ -d "$CARGO_TARGET_DIR" ] && [ "$(cat "$stamp" 2>/dev/null)" != "$PWD" ]; then
+  echo "fuzz: $CARGO_TARGET_DIR was built from another checkout ($(cat "$stamp" 2>/dev/null || echo unknown)); clearing it"
+  rm -rf "$CARGO_TARGET_DIR"
+fi
+mkdir -p "$CARGO_TARGET_DIR"
+echo "$PWD" >"$stamp"
+
 mkdir -p "$work"
 start=$(date +%s)
 if ! cargo fuzz build --sanitizer "$sanitizer" >"$work/build.log" 2>&1; then
