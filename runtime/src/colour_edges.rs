@@ -21,8 +21,15 @@
 //! The blend is that gain times the pass-through's own gain, so noisy or dense input, which
 //! the pass-through leaves to the net, is left alone here too; samples keep their value.
 //!
-//! Memory: nine rows of samples and of their horizontal window maxima and minima for the
-//! widest sensor, made once; a frame allocates nothing.
+//! The window's largest and smallest sample are taken down the nine rows first, then across
+//! nine columns, the second from maxima of neighbouring pairs: a maximum is exact in any order,
+//! so this gives the values of a plain 9×9 scan at a quarter of its comparisons, and a row
+//! that is only checked (every [`CHECK_EVERY`]-th) costs its own window and nothing for the rows
+//! around it.
+//!
+//! Memory: nine rows of samples (as they are, and with "none" as infinity, for the minima) and
+//! of their bit masks, and a few row buffers, for the widest sensor, made once; a frame
+//! allocates nothing.
 
 use crate::cpu::avx2_available;
 use crate::frame::RgbImage;
@@ -81,10 +88,8 @@ pub struct ColourEdges {
     max_width: usize,
     /// `RING` rows of samples in metres (0 = none), row `y` in slot `y % RING`.
     samples: Vec<f32>,
-    /// The same rows' largest sample within `RADIUS` columns (0 = none).
-    row_max: Vec<f32>,
-    /// Their smallest (`f32::INFINITY` = none).
-    row_min: Vec<f32>,
+    /// The same rows with `f32::INFINITY` for none, for the minima.
+    lows: Vec<f32>,
     /// `RING` rows of bit masks of where the samples are (bit `x % 64` of word `x / 64`), one
     /// zero word past each row's end.
     masks: Vec<u64>,
@@ -93,10 +98,12 @@ pub struct ColourEdges {
     /// The relative step of the 9×9 window around each pixel of the row at hand (its largest
     /// sample / its smallest − 1; −1 without samples).
     steps: Vec<f32>,
-    /// One row of samples with `RADIUS` pixels of "none" each side, for the maxima and for
-    /// the minima.
+    /// The largest sample of each column of the window's nine rows, with `RADIUS` pixels of
+    /// "none" each side (0), and the smallest (`f32::INFINITY` for none).
     padded_high: Vec<f32>,
     padded_low: Vec<f32>,
+    /// The extremes of neighbouring pairs of a padded row (see [`window_steps`]).
+    pairs: Vec<f32>,
     /// exp(−d / 2σ²) for d in `0..COLOUR_TABLE_LEN`.
     colour_weights: Vec<f32>,
     /// Rows `0..filled` have been put in the ring.
@@ -110,13 +117,13 @@ impl ColourEdges {
         Self {
             max_width,
             samples: vec![0.0; RING * max_width],
-            row_max: vec![0.0; RING * max_width],
-            row_min: vec![0.0; RING * max_width],
+            lows: vec![f32::INFINITY; RING * max_width],
             masks: vec![0; RING * (max_width / 64 + 2)],
             words: max_width / 64 + 2,
             steps: vec![0.0; max_width],
             padded_high: vec![0.0; max_width + 2 * RADIUS],
             padded_low: vec![f32::INFINITY; max_width + 2 * RADIUS],
+            pairs: vec![0.0; max_width + 2 * RADIUS],
             colour_weights: colour_weight_table(),
             filled: 0,
             avx2: avx2_available(),
@@ -235,34 +242,31 @@ impl ColourEdges {
         fn ring_rows(ring: &[f32], slots: [usize; RING], w: usize) -> [&[f32]; RING] {
             slots.map(|slot| ring.get(slot..slot + w).unwrap_or(&[]))
         }
+        let high = self.padded_high.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
+        let low = self.padded_low.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
+        column_extremes(ring_rows(&self.samples, slots, w), ring_rows(&self.lows, slots, w), high, low);
+        // "none" past the row's right end; the left padding is never written
+        self.padded_high.get_mut(RADIUS + w..2 * RADIUS + w).unwrap_or(&mut []).fill(0.0);
+        self.padded_low.get_mut(RADIUS + w..2 * RADIUS + w).unwrap_or(&mut []).fill(f32::INFINITY);
         let steps = self.steps.get_mut(..w).unwrap_or(&mut []);
-        window_steps(ring_rows(&self.row_max, slots, w), ring_rows(&self.row_min, slots, w), steps);
+        window_steps(&self.padded_high, &self.padded_low, &mut self.pairs, steps);
     }
 
-    /// Row `r`'s samples into its ring slot, with their horizontal window maxima and minima and
-    /// their bit mask.
+    /// Row `r`'s samples into its ring slot, as they are and for the minima, and their bit mask.
     #[inline(always)]
     fn fill_row(&mut self, w: usize, r: usize, rows: &mut impl RowSamples) {
         let slot = (r % RING) * w;
         let samples = self.samples.get_mut(slot..slot + w).unwrap_or(&mut []);
         rows(r, samples);
-        // padded with "none" each side: 0 for the maxima, infinity for the minima
-        let high = self.padded_high.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
-        high.copy_from_slice(samples);
-        let low = self.padded_low.get_mut(RADIUS..RADIUS + w).unwrap_or(&mut []);
-        for (l, &s) in low.iter_mut().zip(samples.iter()) {
+        let lows = self.lows.get_mut(slot..slot + w).unwrap_or(&mut []);
+        for (l, &s) in lows.iter_mut().zip(samples.iter()) {
             *l = if s > 0.0 { s } else { f32::INFINITY };
         }
-        self.padded_high.get_mut(RADIUS + w..2 * RADIUS + w).unwrap_or(&mut []).fill(0.0);
-        self.padded_low.get_mut(RADIUS + w..2 * RADIUS + w).unwrap_or(&mut []).fill(f32::INFINITY);
-        window_extreme(&self.padded_high, self.row_max.get_mut(slot..slot + w).unwrap_or(&mut []), larger);
-        window_extreme(&self.padded_low, self.row_min.get_mut(slot..slot + w).unwrap_or(&mut []), smaller);
         let words = self.words;
         let mask = self.masks.get_mut((r % RING) * words..(r % RING + 1) * words).unwrap_or(&mut []);
         mask.fill(0);
-        let samples = self.samples.get(slot..slot + w).unwrap_or(&[]);
         for (word, chunk) in mask.iter_mut().zip(samples.chunks(64)) {
-            *word = chunk.iter().enumerate().fold(0u64, |m, (k, &s)| m | (u64::from(s > 0.0) << k));
+            *word = bit_mask(chunk);
         }
     }
 
@@ -339,19 +343,79 @@ fn pixel(row: &[u8], x: usize) -> [u32; 3] {
     std::array::from_fn(|c| u32::from(rgb.get(c).copied().unwrap_or(0)))
 }
 
-/// `steps[x]` = the largest of `highs[k][x]` / the smallest of `lows[k][x]` − 1 (−1 where all
-/// lows are infinite: no sample), all nine rows of a pixel at once, so the compiler vectorises
-/// it (a pass per row, keeping the running extremes, compiled to masked stores, slow ones).
+/// Bit `k` set where `samples[k] > 0`, for up to 64 samples: bytes of 0 or 1, eight at a
+/// time, times a constant that gathers their low bits into its top byte (a shift and an or
+/// per sample did not vectorise).
+#[inline(always)]
+fn bit_mask(samples: &[f32]) -> u64 {
+    const GATHER: u64 = 0x0102_0408_1020_4080;
+    let mut flags = [0u8; 64];
+    for (flag, &s) in flags.iter_mut().zip(samples) {
+        *flag = u8::from(s > 0.0);
+    }
+    let mut mask = 0u64;
+    for (j, bytes) in flags.chunks_exact(8).enumerate() {
+        let mut word = [0u8; 8];
+        word.copy_from_slice(bytes);
+        mask |= (u64::from_le_bytes(word).wrapping_mul(GATHER) >> 56) << (8 * j);
+    }
+    mask
+}
+
+/// `high[x]` = the largest of `highs[k][x]`, `low[x]` the smallest of `lows[k][x]`: all nine
+/// rows of a pixel at once, so the compiler vectorises it (a pass per row, keeping the running
+/// extremes, compiled to masked stores, slow ones).
 #[allow(clippy::indexing_slicing)] // every row is cut to `n`, the shortest length, first
 #[inline(always)]
-fn window_steps(highs: [&[f32]; RING], lows: [&[f32]; RING], steps: &mut [f32]) {
-    let n = highs.iter().chain(lows.iter()).map(|r| r.len()).fold(steps.len(), usize::min);
+fn column_extremes(highs: [&[f32]; RING], lows: [&[f32]; RING], high: &mut [f32], low: &mut [f32]) {
+    let n = highs.iter().chain(lows.iter()).map(|r| r.len()).fold(high.len().min(low.len()), usize::min);
     let (highs, lows) = (highs.map(|r| &r[..n]), lows.map(|r| &r[..n]));
-    let steps = &mut steps[..n];
+    let (high, low) = (&mut high[..n], &mut low[..n]);
     for i in 0..n {
-        let high = nine(larger, highs.map(|r| r[i]));
-        let low = nine(smaller, lows.map(|r| r[i]));
-        steps[i] = high / low - 1.0;
+        high[i] = nine(larger, highs.map(|r| r[i]));
+        low[i] = nine(smaller, lows.map(|r| r[i]));
+    }
+}
+
+/// `steps[x]` = the largest of `high[x ..= x + 2·RADIUS]` / the smallest of
+/// `low[x ..= x + 2·RADIUS]` − 1 (−1 where all lows are infinite: no sample), for the rows
+/// padded by `RADIUS` each side. Each window's extreme is that of four neighbouring pairs and
+/// its last value, the pairs made once for the row (`pairs`): five comparisons a pixel instead
+/// of eight.
+#[allow(clippy::indexing_slicing)] // every slice is cut to `n + 2·RADIUS` or `n`, the shortest, first
+#[inline(always)]
+fn window_steps(high: &[f32], low: &[f32], pairs: &mut [f32], steps: &mut [f32]) {
+    let n = [high.len(), low.len(), pairs.len()].into_iter().fold(steps.len() + 2 * RADIUS, usize::min);
+    let n = n.saturating_sub(2 * RADIUS);
+    let (high, low, pairs, steps) =
+        (&high[..n + 2 * RADIUS], &low[..n + 2 * RADIUS], &mut pairs[..n + 2 * RADIUS], &mut steps[..n]);
+    pairs_of(high, pairs, larger);
+    for i in 0..n {
+        steps[i] =
+            larger(larger(larger(pairs[i], pairs[i + 2]), larger(pairs[i + 4], pairs[i + 6])), high[i + 2 * RADIUS]);
+    }
+    pairs_of(low, pairs, smaller);
+    for i in 0..n {
+        let smallest =
+            smaller(smaller(smaller(pairs[i], pairs[i + 2]), smaller(pairs[i + 4], pairs[i + 6])), low[i + 2 * RADIUS]);
+        steps[i] = steps[i] / smallest - 1.0;
+    }
+}
+
+// The pairs at offsets 0, 2, 4, 6 and the value at 8 cover a window of nine.
+const _: () = assert!(RADIUS == 4);
+
+/// `pairs[x]` = `pick(row[x], row[x + 1])` (the last one is the row's last value).
+#[allow(clippy::indexing_slicing)] // both are cut to the shorter length first
+#[inline(always)]
+fn pairs_of(row: &[f32], pairs: &mut [f32], pick: impl Fn(f32, f32) -> f32) {
+    let n = row.len().min(pairs.len());
+    let (row, pairs) = (&row[..n], &mut pairs[..n]);
+    if let Some((last, rest)) = pairs.split_last_mut() {
+        for (i, p) in rest.iter_mut().enumerate() {
+            *p = pick(row[i], row[i + 1]);
+        }
+        *last = row[n - 1];
     }
 }
 
@@ -359,19 +423,6 @@ fn window_steps(highs: [&[f32]; RING], lows: [&[f32]; RING], steps: &mut [f32]) 
 #[inline(always)]
 fn nine(pick: impl Fn(f32, f32) -> f32, v: [f32; RING]) -> f32 {
     pick(pick(pick(v[0], v[1]), pick(v[2], v[3])), pick(pick(v[4], v[5]), pick(pick(v[6], v[7]), v[8])))
-}
-
-/// `out[x]` = `pick` over `padded[x ..= x + 2·RADIUS]`: the nine slices side by side, so the
-/// compiler vectorises it.
-#[allow(clippy::indexing_slicing)] // every slice is cut to `n`, the shortest length, first
-#[inline(always)]
-fn window_extreme(padded: &[f32], out: &mut [f32], pick: impl Fn(f32, f32) -> f32) {
-    let n = padded.len().saturating_sub(2 * RADIUS).min(out.len());
-    let rows: [&[f32]; RING] = std::array::from_fn(|k| &padded[k..k + n]);
-    let out = &mut out[..n];
-    for i in 0..n {
-        out[i] = nine(&pick, rows.map(|r| r[i]));
-    }
 }
 
 #[cfg(test)]
