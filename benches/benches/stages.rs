@@ -6,7 +6,9 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dfinenet_runtime::preprocess::{halve_chw, resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
+use dfinenet_runtime::preprocess::{
+    halve_chw, range_factor, resample_plane, rgb_to_normalised_chw, sparse_depth_to_input, RANGE_LIMIT,
+};
 use dfinenet_runtime::sample_pass_through::SamplePassThrough;
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource, RgbImage, SparseDepth};
 use dfinenet_test_support::SyntheticFrame;
@@ -58,6 +60,10 @@ fn preprocessing(c: &mut Criterion) {
     g.bench_function("sparse depth u16 640x480 -> 320x240", |b| {
         b.iter(|| sparse_depth_to_input(black_box(&raw_depth), 320, 240, 1.0 / 15.0, &mut sparse))
     });
+    // The range check every frame makes on the reduced input (indoor: factor 1, no scaling).
+    g.bench_function("range factor of the 320x240 sparse input", |b| {
+        b.iter(|| range_factor(black_box(&sparse), RANGE_LIMIT))
+    });
     g.finish();
     c.bench_function("postprocess/depth 320x240 -> 640x480 (sensor resolution)", |b| {
         b.iter(|| resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480))
@@ -93,12 +99,13 @@ fn preprocessing(c: &mut Criterion) {
     });
     // What one 640×480 frame costs in our own code, outside the graphs (target: ≤ 1 ms).
     c.bench_function(
-        "our stages/one 640x480 frame: depth + pose inputs, sparse reduction, sensor-res output and pass-through",
+        "our stages/one 640x480 frame: depth + pose inputs, sparse reduction, range check, sensor-res output and pass-through",
         |b| {
             b.iter(|| {
                 rgb_to_normalised_chw(black_box(&f.rgb), 320, 240, &mut rgb);
                 halve_chw(&rgb, 320, 240, 3, &mut pose_rgb);
                 sparse_depth_to_input(black_box(&f.depth), 320, 240, 1.0 / 15.0, &mut sparse);
+                range_factor(&sparse, RANGE_LIMIT);
                 resample_plane(black_box(&sparse), 320, 240, &mut sensor, 640, 480);
                 pass.apply(black_box(&mut plane), &accurate, &grey)
             })

@@ -56,6 +56,10 @@ pub struct EngineConfig {
     /// their neighbours (docs/design.md §4, "Samples at sensor resolution"); noisy input keeps
     /// the net's depth either way.
     pub sample_pass_through: bool,
+    /// Scale a scene whose samples lie beyond the depth range the net was trained on into it
+    /// for the depth graph, and its answer back (docs/design.md §4, "Scenes beyond the
+    /// training range"; `preprocess::RANGE_LIMIT`). Indoor scenes are not touched.
+    pub scale_into_range: bool,
 }
 
 impl EngineConfig {
@@ -76,6 +80,7 @@ impl EngineConfig {
             warmup_frames: 3,
             refine_pose: true,
             sample_pass_through: true,
+            scale_into_range: true,
         }
     }
 }
@@ -173,6 +178,10 @@ pub struct FrameResult {
     /// What the sample pass-through did to the sensor-resolution depth (default, gain 0, when
     /// there was none: no sensor-resolution output, or the pass-through off).
     pub pass_through: PassThroughStats,
+    /// The factor the scene was scaled by for the depth graph (1: within the training range,
+    /// or [`EngineConfig::scale_into_range`] off; docs/design.md §4, "Scenes beyond the
+    /// training range").
+    pub depth_range_factor: f32,
 }
 
 /// What [`Engine::admit`] decided about a frame.
@@ -191,6 +200,8 @@ struct Started {
     depth: Result<(), EngineError>,
     pose: Option<Result<(), EngineError>>,
     model_valid_depth_px: u32,
+    /// The factor the frame's scene was scaled by for the depth graph (1: not scaled).
+    range_factor: f32,
     /// When both graphs' inputs were ready (the end of preprocessing).
     inputs_ready: Instant,
 }
@@ -265,6 +276,10 @@ pub struct Engine {
     /// Pose refinement; None when switched off.
     aligner: Option<DirectAligner>,
     pass_through: Option<SamplePassThrough>,
+    /// `preprocess::RANGE_LIMIT` where [`EngineConfig::scale_into_range`] is on.
+    range_limit: Option<f32>,
+    /// The depth graph's answer at model resolution, scaled back, for frames scaled into range.
+    rescaled_depth: Vec<f32>,
     /// `T_prev←cur` of the last frame that had a previous one and the interval it spans (µs):
     /// the constant-velocity prior of the next one (none after a first frame, a reset or a
     /// time gap).
@@ -338,6 +353,7 @@ impl Engine {
         let pose_len = 3 * pw as usize * ph as usize;
         let metadata = depth_graph.metadata;
         let (dw, dh) = metadata.depth_size;
+        let range_limit = config.scale_into_range.then_some(preprocess::RANGE_LIMIT);
         log::info!(
             "engine ready: depth {}x{} on {} thread(s), pose {}x{}, input_scale {}, trained on: {}",
             metadata.depth_size.0,
@@ -358,6 +374,8 @@ impl Engine {
             has_previous: false,
             aligner: config.refine_pose.then(|| DirectAligner::new(dw as usize, dh as usize)),
             pass_through: config.sample_pass_through.then(SamplePassThrough::new),
+            range_limit,
+            rescaled_depth: vec![0.0; (dw * dh) as usize],
             last_motion: None,
             last_timestamp_us: None,
             trajectory: Trajectory::new(config.world_from_first),
@@ -534,7 +552,7 @@ impl Engine {
         let depth = self.collect_depth(started.depth);
         let mut graphs = self.graphs(depth, pose)?;
         let collected = Instant::now();
-        let pass_through = self.depth_out(frame, out)?;
+        let pass_through = self.depth_out(frame, out, started.range_factor)?;
         // A frame that needed more than the fixed arena fails loudly (design §8).
         self.check_fixed_memory("a frame", overflows_before)?;
         let world_from_current = self.commit(frame, &prev_from_current, admission.use_previous);
@@ -562,6 +580,7 @@ impl Engine {
             threads: graphs.threads,
             pose_refine,
             pass_through,
+            depth_range_factor: started.range_factor,
         })
     }
 
@@ -613,6 +632,8 @@ impl Engine {
         let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
         let input_scale = self.metadata.input_scale;
         let mut model_valid_depth_px = 0;
+        let mut range_factor = 1.0;
+        let range_limit = self.range_limit;
         let (pw, ph) = (self.metadata.pose_size.0 as usize, self.metadata.pose_size.1 as usize);
         let (sw, sh) = (frame.rgb.width as usize, frame.rgb.height as usize);
         let pose_from_depth = preprocess::pose_input_from_depth_input(sw, sh, dw, dh, pw, ph);
@@ -629,8 +650,15 @@ impl Engine {
                     aligner.set_current_grey(rgb);
                 }
             })?;
-            model_valid_depth_px = job.runner.with_input_mut(1, |sparse| {
-                preprocess::sparse_depth_to_input(&frame.depth, dw, dh, input_scale, sparse)
+            (model_valid_depth_px, range_factor) = job.runner.with_input_mut(1, |sparse| {
+                let valid = preprocess::sparse_depth_to_input(&frame.depth, dw, dh, input_scale, sparse);
+                let factor = range_limit.map_or(1.0, |limit| preprocess::range_factor(sparse, limit));
+                if factor < 1.0 {
+                    for v in sparse.iter_mut() {
+                        *v *= factor;
+                    }
+                }
+                (valid, factor)
             })?;
             Ok(())
         });
@@ -654,7 +682,7 @@ impl Engine {
         let inputs_ready = Instant::now();
         let depth = depth.and_then(|()| self.depth.start());
         let pose = filled.map(|filled| filled.and_then(|()| self.pose.start()));
-        Started { depth, pose, model_valid_depth_px, inputs_ready }
+        Started { depth, pose, model_valid_depth_px, range_factor, inputs_ready }
     }
 
     /// Phase 3: joins the pose worker, if it was started, and reads the pose vector. A failure
@@ -743,10 +771,22 @@ impl Engine {
     /// Phase 6: depth copied (and resampled to sensor resolution, with the samples passed
     /// through) into `out`; the aligner gets this frame's model-resolution depth, staged for
     /// the next frame, not yet committed.
-    fn depth_out(&mut self, frame: &Frame<'_>, out: &mut DepthOut<'_>) -> Result<PassThroughStats, EngineError> {
+    fn depth_out(
+        &mut self,
+        frame: &Frame<'_>,
+        out: &mut DepthOut<'_>,
+        range_factor: f32,
+    ) -> Result<PassThroughStats, EngineError> {
         let (dw, dh) = (self.metadata.depth_size.0 as usize, self.metadata.depth_size.1 as usize);
         let mut stats = PassThroughStats::default();
-        let depth = self.depth.job_mut()?.runner.output();
+        let mut depth = self.depth.job_mut()?.runner.output();
+        if range_factor < 1.0 {
+            let back = 1.0 / range_factor;
+            for (r, &d) in self.rescaled_depth.iter_mut().zip(depth) {
+                *r = d * back;
+            }
+            depth = &self.rescaled_depth;
+        }
         for (dst, src) in out.model_res.iter_mut().zip(depth) {
             *dst = *src;
         }

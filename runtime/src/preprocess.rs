@@ -403,6 +403,69 @@ fn sparse_box_mean<const K: usize>(
     valid
 }
 
+/// The depth graph's input (metres × input scale) a far scene's samples are brought to, as
+/// their 90th percentile ([`RANGE_PERCENTILE`]): 8 m at the indoor scale 1/15, about the largest
+/// 90th percentile of the reduced samples the shipped model met in training (its 12 simulated
+/// rooms and corridors, 10 frames of each, every training sensor: 7.3 m at the 95th percentile
+/// of those frames, 8.4 at the 99th, 9.8 the largest).
+pub const RANGE_LIMIT: f32 = 8.0 / 15.0;
+/// The percentile, × [`RANGE_LIMIT`], up to which a scene is left as it is (12 m): a corridor
+/// somewhat deeper than training's (simulated, validation seeds, 32-beam LiDAR, 90th
+/// percentile 9.5 m) came out worse brought to the limit (RMSE 459 → 670 mm), while streets
+/// (30 m and more) came out far better.
+pub const RANGE_ONSET: f32 = 1.5;
+/// Share of a frame's reduced samples the percentile leaves above it.
+pub const RANGE_PERCENTILE: f32 = 0.9;
+/// Bins of the histogram the percentile is read from, between the onset and 16 × it (the last
+/// bin counts the rest): a sixteenth of the onset wide.
+const RANGE_BINS: usize = 240;
+
+/// The factor (≤ 1) by which a frame's scene is brought towards the depth range the net was
+/// trained on (docs/design.md §4, "Scenes beyond the training range"), from the
+/// [`RANGE_PERCENTILE`] percentile p of the reduced samples in `sparse` (model input units, 0 =
+/// none) and `limit` (the same units; [`RANGE_LIMIT`]): 1 up to the onset o = [`RANGE_ONSET`] ×
+/// limit; from 2·o on, limit / p (the scaled percentile at the limit); between the two the
+/// scaled percentile falls linearly from o to the limit, so the factor changes continuously
+/// with the scene. The percentile is read off a histogram's bin edges, erring towards 1. No
+/// sample, or a limit that is not a positive number: 1.
+pub fn range_factor(sparse: &[f32], limit: f32) -> f32 {
+    if !(limit > 0.0 && limit < f32::INFINITY) {
+        return 1.0;
+    }
+    let onset = RANGE_ONSET * limit;
+    let mut beyond = [0u32; RANGE_BINS + 1];
+    let bin_width = 15.0 * onset / RANGE_BINS as f32;
+    let mut valid = 0u32;
+    for &v in sparse {
+        if v > 0.0 {
+            valid += 1;
+            if v > onset {
+                let bin = (((v - onset) / bin_width) as usize).min(RANGE_BINS);
+                if let Some(count) = beyond.get_mut(bin) {
+                    *count += 1;
+                }
+            }
+        }
+    }
+    let allowed = (valid as f32 * (1.0 - RANGE_PERCENTILE)) as u32;
+    let total_beyond: u32 = beyond.iter().sum();
+    if valid == 0 || total_beyond <= allowed {
+        return 1.0;
+    }
+    // walk down from the farthest bin until more than the allowed share lies above
+    let mut above = 0u32;
+    let mut percentile = onset;
+    for (bin, &count) in beyond.iter().enumerate().rev() {
+        above += count;
+        if above > allowed {
+            percentile = onset + bin as f32 * bin_width;
+            break;
+        }
+    }
+    let scaled = if percentile >= 2.0 * onset { limit } else { onset - (onset - limit) * (percentile - onset) / onset };
+    (scaled / percentile).min(1.0)
+}
+
 /// Resamples a single-channel plane (`src_w`×`src_h`, row-major) to `dst_w`×`dst_h`
 /// (area when shrinking, bilinear when enlarging). Used for depth at sensor resolution.
 pub fn resample_plane(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
@@ -764,5 +827,61 @@ mod tests {
         assert_eq!(normalise(255.0), 1.0);
         assert!((normalise(127.5)).abs() < 1e-7);
         assert!((normalise(51.0) - (51.0 / 255.0 - 0.5) / 0.5).abs() < 1e-7);
+    }
+
+    /// 1000 samples evenly spread over `lo … hi` (× the limit) on every other pixel.
+    fn spread_scene(lo: f32, hi: f32) -> Vec<f32> {
+        (0..2000).map(|i| if i % 2 == 0 { RANGE_LIMIT * (lo + (hi - lo) * i as f32 / 2000.0) } else { 0.0 }).collect()
+    }
+
+    #[test]
+    fn a_scene_up_to_the_onset_is_not_scaled_and_a_far_one_is_brought_to_the_limit() {
+        let (limit, onset) = (RANGE_LIMIT, RANGE_ONSET * RANGE_LIMIT);
+        // 90th percentile at 1.4 × the limit: below the onset
+        assert_eq!(range_factor(&spread_scene(0.1, 1.5), limit), 1.0);
+        // at 5.4 × the limit (beyond twice the onset): brought to the limit
+        let percentile = limit * (0.5 + 5.5 * 0.9);
+        let factor = range_factor(&spread_scene(0.5, 6.0), limit);
+        let bin = 15.0 * onset / 240.0;
+        assert!(factor >= limit / percentile && factor <= limit / (percentile - bin), "{factor}");
+        // up to a tenth of the samples far away: not scaled
+        let mut few = spread_scene(0.1, 1.0);
+        for v in few.iter_mut().step_by(2).take(100) {
+            *v = 20.0 * limit;
+        }
+        assert_eq!(range_factor(&few, limit), 1.0);
+        // far beyond every bin: a factor that brings the last bin to the limit, never 0
+        let f = range_factor(&[1e6f32; 10], limit);
+        assert!(f > 0.0 && f <= 1.0 / 15.0, "{f}");
+    }
+
+    #[test]
+    fn between_the_onset_and_twice_it_the_factor_changes_continuously() {
+        let limit = RANGE_LIMIT;
+        // scenes of one depth each, from below the onset to beyond twice it, in small steps
+        let mut previous_scaled = f32::NAN;
+        for step in 0..=60 {
+            let depth = limit * (1.2 + 0.04 * step as f32);
+            let factor = range_factor(&[depth; 100], limit);
+            let scaled = depth * factor;
+            // within a bin (a sixteenth of the onset) of the exact percentile's answer
+            let top = RANGE_ONSET * limit * (1.0 + 1.0 / 16.0);
+            assert!(factor <= 1.0 && scaled <= top && scaled >= limit * 0.9999, "{depth}: {factor}");
+            // the scaled depth moves by little more than a bin's share per step: no jump
+            if previous_scaled.is_finite() {
+                assert!((scaled - previous_scaled).abs() < 0.1 * limit, "{depth}: {previous_scaled} → {scaled}");
+            }
+            previous_scaled = scaled;
+        }
+    }
+
+    #[test]
+    fn no_samples_and_a_bad_limit_give_no_scaling() {
+        assert_eq!(range_factor(&[0.0; 100], RANGE_LIMIT), 1.0);
+        assert_eq!(range_factor(&[], RANGE_LIMIT), 1.0);
+        let deep = [100.0f32; 10];
+        for limit in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+            assert_eq!(range_factor(&deep, limit), 1.0, "limit {limit}");
+        }
     }
 }

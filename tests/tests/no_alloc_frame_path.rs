@@ -1,4 +1,4 @@
-//! Our own frame-path code allocates nothing: preprocessing, resampling, the sample
+//! Our own frame-path code allocates nothing: preprocessing, the range check, resampling, the sample
 //! pass-through with its depth edges from colour, pose math and TUM-line formatting run thousands of times under a counting
 //! global allocator.
 //! (tract's allocations inside the graph runs are measured by `benches`' `alloc_census`;
@@ -7,7 +7,7 @@
 
 use dfinenet_runtime::memory::CountingAllocator;
 use dfinenet_runtime::pose::{isometry_from_vec6, write_tum_line, Trajectory};
-use dfinenet_runtime::preprocess::{resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
+use dfinenet_runtime::preprocess::{range_factor, resample_plane, rgb_to_normalised_chw, sparse_depth_to_input};
 use dfinenet_runtime::sample_pass_through::SamplePassThrough;
 use dfinenet_runtime::{RgbImage, SparseDepth};
 use dfinenet_test_support::SyntheticFrame;
@@ -44,11 +44,14 @@ fn main() {
     let colours = RgbImage::packed(&colours, 640, 480);
     let mut pass = SamplePassThrough::new();
     let (mut gain, mut colour_gain) = (0.0, 0.0);
+    let mut factor = 1.0;
 
     CountingAllocator::arm();
     for k in 0..2_000 {
         rgb_to_normalised_chw(&f.rgb, w, h, &mut rgb);
         sparse_depth_to_input(&f.depth, w, h, 1.0 / 15.0, &mut sparse);
+        // a limit far below the plane's depth: the histogram's walk to a factor below 1
+        factor = range_factor(&sparse, 1e-3);
         if k % 100 == 0 {
             resample_plane(&sparse, w, h, &mut sensor, 640, 480);
             let stats = pass.apply(&mut plane, &samples, &colours);
@@ -63,5 +66,6 @@ fn main() {
     assert_eq!(counts, Default::default(), "the frame path allocated");
     assert!(sparse.iter().any(|&d| d > 0.0) && !line.is_empty());
     assert_eq!(gain, 1.0, "the pass-through must have filtered");
+    assert!(factor < 1.0, "the range check must have found a far scene: {factor}");
     assert!(colour_gain > 0.0, "the depth edges from colour must have acted");
 }
