@@ -19,7 +19,9 @@
 //! depth edges and low texture, that the net fills less well than the nearest sample does: a
 //! pixel [`HOLE_START`] … [`HOLE_FULL`] pixels from any sample is blended towards its nearest
 //! sample's value, and back towards the net from [`HOLE_FADE`] to [`HOLE_REACH`] pixels,
-//! where on the training sequences the net did better than a copy from far away; in near-full
+//! where on the training sequences the net did better than a copy from far away (sparser input
+//! gets the same fill where its scene lies beyond the net's training range:
+//! [`SamplePassThrough::apply_beyond_range`]); in near-full
 //! input ([`EDGE_DENSE_NONE`] … [`EDGE_DENSE_FULL`]), whose holes are edge dropouts, the pixels
 //! next to a sample take its value too. Where samples are passed through (gain > 0), pixels
 //! at depth steps then take the depth of the samples whose colour they share, as far as the
@@ -192,6 +194,20 @@ impl SamplePassThrough {
     /// (the frame's image, registered to the samples). A plane of another size is left as it
     /// is; an image of another size gets no depth edges from colour.
     pub fn apply(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, rgb: &RgbImage<'_>) -> PassThroughStats {
+        self.apply_beyond_range(depth, sparse, rgb, 0.0)
+    }
+
+    /// [`Self::apply`] for a scene `beyond` (0 … 1) the net's training range, as far as the
+    /// engine scaled it into range (docs/design.md §4, "Scenes beyond the training range"):
+    /// there the net between the samples is out of its domain, and the hole fill reaches sparse
+    /// input too, by `beyond` where the density gate ([`HOLE_DENSE_NONE`] …) gives less.
+    pub fn apply_beyond_range(
+        &mut self,
+        depth: &mut [f32],
+        sparse: &SparseDepth<'_>,
+        rgb: &RgbImage<'_>,
+        beyond: f32,
+    ) -> PassThroughStats {
         let (w, h) = (sparse.width as usize, sparse.height as usize);
         if w == 0 || h == 0 || w > self.max_width || depth.len() != w * h {
             return PassThroughStats::NO_SAMPLES;
@@ -199,12 +215,12 @@ impl SamplePassThrough {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `avx2` is true only where the CPU reports AVX2 (`avx2_available`).
         let mut stats = if self.avx2 {
-            unsafe { self.gate_and_spread_avx2(depth, sparse, w, h) }
+            unsafe { self.gate_and_spread_avx2(depth, sparse, w, h, beyond) }
         } else {
-            self.gate_and_spread(depth, sparse, w, h)
+            self.gate_and_spread(depth, sparse, w, h, beyond)
         };
         #[cfg(not(target_arch = "x86_64"))]
-        let mut stats = self.gate_and_spread(depth, sparse, w, h);
+        let mut stats = self.gate_and_spread(depth, sparse, w, h, beyond);
         if stats.gain > 0.0 && (rgb.width, rgb.height) == (sparse.width, sparse.height) {
             stats.colour_gain = self.edges.apply(depth, rgb, stats.gain, |y, out| sample_row(sparse, y, out));
         }
@@ -221,13 +237,21 @@ impl SamplePassThrough {
         sparse: &SparseDepth<'_>,
         w: usize,
         h: usize,
+        beyond: f32,
     ) -> PassThroughStats {
-        self.gate_and_spread(depth, sparse, w, h)
+        self.gate_and_spread(depth, sparse, w, h, beyond)
     }
 
     #[inline(always)]
-    fn gate_and_spread(&mut self, depth: &mut [f32], sparse: &SparseDepth<'_>, w: usize, h: usize) -> PassThroughStats {
-        let stats = self.gate(depth, sparse, w, h);
+    fn gate_and_spread(
+        &mut self,
+        depth: &mut [f32],
+        sparse: &SparseDepth<'_>,
+        w: usize,
+        h: usize,
+        beyond: f32,
+    ) -> PassThroughStats {
+        let stats = self.gate(depth, sparse, w, h, beyond);
         if stats.gain > 0.0 || stats.averaged_gain > 0.0 || stats.hole_gain > 0.0 {
             self.spread(depth, sparse, w, h, &stats);
         }
@@ -236,7 +260,7 @@ impl SamplePassThrough {
 
     /// The median relative residual and the gains it gives.
     #[inline(always)]
-    fn gate(&mut self, depth: &[f32], sparse: &SparseDepth<'_>, w: usize, h: usize) -> PassThroughStats {
+    fn gate(&mut self, depth: &[f32], sparse: &SparseDepth<'_>, w: usize, h: usize, beyond: f32) -> PassThroughStats {
         let mut histogram = [0u32; BINS + 1];
         let bin_width = GATE_NONE / BINS as f32;
         for (y, row) in depth.chunks_exact(w).take(h).enumerate() {
@@ -271,7 +295,9 @@ impl SamplePassThrough {
         let averaged = ((AVERAGED_NONE - median_residual) / (AVERAGED_NONE - AVERAGED_FULL)).clamp(0.0, 1.0);
         let gain = agreement * sparseness;
         let averaged_gain = averaged * (1.0 - sparseness);
-        let holes = ((density - HOLE_DENSE_NONE) / (HOLE_DENSE_FULL - HOLE_DENSE_NONE)).clamp(0.0, 1.0);
+        let holes = ((density - HOLE_DENSE_NONE) / (HOLE_DENSE_FULL - HOLE_DENSE_NONE))
+            .clamp(0.0, 1.0)
+            .max(beyond.clamp(0.0, 1.0));
         let hole_gain = agreement * holes;
         let hole_edges = ((density - EDGE_DENSE_NONE) / (EDGE_DENSE_FULL - EDGE_DENSE_NONE)).clamp(0.0, 1.0);
         PassThroughStats {
@@ -694,6 +720,37 @@ mod tests {
         assert_eq!(depth[16 * w], 2.0, "7 pixels: the nearest sample's");
         // the samples and the rows outside the band keep their values
         assert!(depth.iter().zip(&samples).all(|(&d, &s)| s == 0.0 || d == s));
+    }
+
+    #[test]
+    fn beyond_the_training_range_the_hole_fill_reaches_sparse_input() {
+        let (w, h) = (24, 80);
+        // a sample on every fourth pixel of every fourth row (6 %): below the hole fill's
+        // density gate, so within range the gaps keep the net's depth
+        let (depth, samples) = banded(w, h, 10..44);
+        let sparse: Vec<f32> =
+            samples.iter().enumerate().map(|(i, &s)| if (i / w) % 4 == 0 && i % 4 == 0 { s } else { 0.0 }).collect();
+        let plane = SparseDepth::packed_f32(&sparse, w as u32, h as u32);
+        let grey = grey(w as u32, h as u32);
+        let rgb = RgbImage::packed(&grey, w as u32, h as u32);
+        let mut pass = SamplePassThrough::with_max_width(64);
+        let (mut within, mut zero) = (depth.clone(), depth.clone());
+        let stats = pass.apply(&mut within, &plane, &rgb);
+        assert!(stats.samples as f32 / ((w * h) as f32) < HOLE_DENSE_NONE && stats.hole_gain == 0.0, "{stats:?}");
+        assert_eq!((pass.apply_beyond_range(&mut zero, &plane, &rgb, 0.0), &zero), (stats, &within));
+        // fully beyond: the hole fill acts as the residual gate allows, and a gap's pixels
+        // take their nearest sample's value as for dense input
+        let mut beyond = depth.clone();
+        let stats = pass.apply_beyond_range(&mut beyond, &plane, &rgb, 1.0);
+        assert_eq!(stats.hole_gain, 1.0, "{stats:?}");
+        let y = 20; // 12 rows below the nearest sampled row (8), in the fill's fade
+        let want = 5.0 + hole_weight(12.0) * (2.0 - 5.0);
+        assert!((beyond[y * w] - want).abs() < 1e-5, "{} against {want}", beyond[y * w]);
+        // half way: half the gain, and a NaN share counts as none
+        let stats = pass.apply_beyond_range(&mut depth.clone(), &plane, &rgb, 0.5);
+        assert_eq!(stats.hole_gain, 0.5, "{stats:?}");
+        let stats = pass.apply_beyond_range(&mut depth.clone(), &plane, &rgb, f32::NAN);
+        assert_eq!(stats.hole_gain, 0.0, "{stats:?}");
     }
 
     #[test]
