@@ -34,7 +34,7 @@
 use crate::cpu::avx2_available;
 use crate::frame::RgbImage;
 // the spread's binomial taps (σ = √2 pixels) and its window
-use crate::sample_pass_through::{RADIUS, RING, TAPS};
+use crate::sample_pass_through::{bit_mask, RADIUS, RING, TAPS};
 
 /// Relative depth step (window's largest sample / smallest − 1) from which a pixel is blended
 /// towards the colour-weighted samples.
@@ -266,7 +266,7 @@ impl ColourEdges {
         let mask = self.masks.get_mut((r % RING) * words..(r % RING + 1) * words).unwrap_or(&mut []);
         mask.fill(0);
         for (word, chunk) in mask.iter_mut().zip(samples.chunks(64)) {
-            *word = bit_mask(chunk);
+            *word = bit_mask(chunk, |&s| s > 0.0);
         }
     }
 
@@ -341,25 +341,6 @@ fn colour_weight_table() -> Vec<f32> {
 fn pixel(row: &[u8], x: usize) -> [u32; 3] {
     let rgb = row.get(3 * x..3 * x + 3).unwrap_or(&[0, 0, 0]);
     std::array::from_fn(|c| u32::from(rgb.get(c).copied().unwrap_or(0)))
-}
-
-/// Bit `k` set where `samples[k] > 0`, for up to 64 samples: bytes of 0 or 1, eight at a
-/// time, times a constant that gathers their low bits into its top byte (a shift and an or
-/// per sample did not vectorise).
-#[inline(always)]
-fn bit_mask(samples: &[f32]) -> u64 {
-    const GATHER: u64 = 0x0102_0408_1020_4080;
-    let mut flags = [0u8; 64];
-    for (flag, &s) in flags.iter_mut().zip(samples) {
-        *flag = u8::from(s > 0.0);
-    }
-    let mut mask = 0u64;
-    for (j, bytes) in flags.chunks_exact(8).enumerate() {
-        let mut word = [0u8; 8];
-        word.copy_from_slice(bytes);
-        mask |= (u64::from_le_bytes(word).wrapping_mul(GATHER) >> 56) << (8 * j);
-    }
-    mask
 }
 
 /// `high[x]` = the largest of `highs[k][x]`, `low[x]` the smallest of `lows[k][x]`: all nine

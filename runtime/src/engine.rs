@@ -794,8 +794,7 @@ impl Engine {
             let (sw, sh) = (frame.rgb.width as usize, frame.rgb.height as usize);
             preprocess::resample_plane(depth, dw, dh, sensor, sw, sh);
             if let Some(pass) = self.pass_through.as_mut() {
-                // 0 at the onset of the range rule, 1 where it scales fully (its factor 1/3)
-                let beyond = ((1.0 - range_factor) * 1.5).clamp(0.0, 1.0);
+                let beyond = preprocess::beyond_range(range_factor);
                 stats = pass.apply_beyond_range(sensor, &frame.depth, &frame.rgb, beyond);
             }
         }

@@ -466,6 +466,14 @@ pub fn range_factor(sparse: &[f32], limit: f32) -> f32 {
     (scaled / percentile).min(1.0)
 }
 
+/// How far (0 … 1) a scene that [`range_factor`] scaled by `factor` lies beyond the training
+/// range: 0 up to the onset (factor 1), 1 from twice the onset on, where the factor is
+/// `1 / (2·RANGE_ONSET)` or less.
+pub fn beyond_range(factor: f32) -> f32 {
+    let full = 2.0 * RANGE_ONSET;
+    ((1.0 - factor) * (full / (full - 1.0))).clamp(0.0, 1.0)
+}
+
 /// Resamples a single-channel plane (`src_w`×`src_h`, row-major) to `dst_w`×`dst_h`
 /// (area when shrinking, bilinear when enlarging). Used for depth at sensor resolution.
 pub fn resample_plane(src: &[f32], src_w: usize, src_h: usize, dst: &mut [f32], dst_w: usize, dst_h: usize) {
@@ -873,6 +881,14 @@ mod tests {
             }
             previous_scaled = scaled;
         }
+    }
+
+    #[test]
+    fn how_far_beyond_the_range_follows_the_factor() {
+        assert_eq!(beyond_range(1.0), 0.0);
+        assert!((beyond_range(1.0 / (2.0 * RANGE_ONSET)) - 1.0).abs() < 1e-6); // 1/3 in f32 is a little above
+        assert_eq!(beyond_range(0.01), 1.0);
+        assert!((beyond_range(0.5 + 0.5 / (2.0 * RANGE_ONSET)) - 0.5).abs() < 1e-6);
     }
 
     #[test]

@@ -441,19 +441,8 @@ fn for_each_sample(sparse: &SparseDepth<'_>, y: usize, w: usize, mut f: impl FnM
 /// took a third of the pass-through's time with one).
 #[inline(always)]
 fn for_each_where<T>(row: &[T], valid: impl Fn(&T) -> bool, mut f: impl FnMut(usize, &T)) {
-    // bytes that are 0 or 1, times this, gather their low bits into the top byte
-    const GATHER: u64 = 0x0102_0408_1020_4080;
     for (c, chunk) in row.chunks(64).enumerate() {
-        let mut flags = [0u8; 64];
-        for (flag, v) in flags.iter_mut().zip(chunk) {
-            *flag = u8::from(valid(v));
-        }
-        let mut mask = 0u64;
-        for (j, bytes) in flags.chunks_exact(8).enumerate() {
-            let mut word = [0u8; 8];
-            word.copy_from_slice(bytes);
-            mask |= (u64::from_le_bytes(word).wrapping_mul(GATHER) >> 56) << (8 * j);
-        }
+        let mut mask = bit_mask(chunk, &valid);
         while mask != 0 {
             let k = mask.trailing_zeros() as usize;
             mask &= mask - 1;
@@ -462,6 +451,25 @@ fn for_each_where<T>(row: &[T], valid: impl Fn(&T) -> bool, mut f: impl FnMut(us
             }
         }
     }
+}
+
+/// Bit `k` set where `valid(&chunk[k])`, for up to 64 values: bytes of 0 or 1, eight at a
+/// time, times a constant that gathers their low bits into its top byte (a shift and an or
+/// per value did not vectorise).
+#[inline(always)]
+pub(crate) fn bit_mask<T>(chunk: &[T], valid: impl Fn(&T) -> bool) -> u64 {
+    const GATHER: u64 = 0x0102_0408_1020_4080;
+    let mut flags = [0u8; 64];
+    for (flag, v) in flags.iter_mut().zip(chunk) {
+        *flag = u8::from(valid(v));
+    }
+    let mut mask = 0u64;
+    for (j, bytes) in flags.chunks_exact(8).enumerate() {
+        let mut word = [0u8; 8];
+        word.copy_from_slice(bytes);
+        mask |= (u64::from_le_bytes(word).wrapping_mul(GATHER) >> 56) << (8 * j);
+    }
+    mask
 }
 
 /// Row `y` of the sparse input in metres, 0 where there is no valid sample (the whole row
