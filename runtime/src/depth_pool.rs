@@ -22,11 +22,20 @@
 //! churn then starts no thread at all.
 //!
 //! Why the helpers run the graph once at warm-up ([`warm_other_threads`]): each thread keeps
-//! a scratch buffer for tract's product kernels that grows to the largest product it has
-//! computed a tile of. A helper that first meets the largest one thousands of frames in
-//! would carve a block on the frame path; one full run of the graph on each helper sizes its
-//! buffer for every product, before the first frame. On a kept pool too: the next engine's
-//! graph may have larger products than the last one's.
+//! a scratch buffer for tract's product kernels, made for the products it has computed a tile
+//! of. A helper that first meets the largest one thousands of frames in would carve a block
+//! on the frame path; one full run of the graph on each helper makes its buffer for every
+//! product before the first frame. On a kept pool too: the next engine's graph may have
+//! larger products than the last one's.
+//!
+//! What that run cannot make exact (docs/fixed-memory.md, "The depth pool's threads"): the
+//! buffer is replaced, not only grown — a product that needs a stricter alignment (tract
+//! aligns some to 128 bytes, others to 8) or more room gets one of exactly its own size — so
+//! each pool thread frees and takes a buffer a few times a frame, partly through tract's own
+//! per-thread block cache, and which sizes the two threads hold at the same moment depends on
+//! which tiles each takes. On a loaded machine a two-thread engine's arena mark rose by one or
+//! two 5–14 KiB blocks after warm-up, once, over 200 or 1 000 frames; never a system
+//! allocator call (`tests/tests/depth_threads.rs` bounds the rise).
 
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::Duration;

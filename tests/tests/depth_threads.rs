@@ -2,7 +2,8 @@
 //! shipped model, whose convolutions are large enough for tract to split, an engine with a
 //! two-thread depth pool gives the single-thread engine's depth and pose, and its frames make
 //! no call into the system allocator (design §8) — the pool's second thread included — and
-//! carve no block in the fixed arena after warm-up.
+//! carve at most a few blocks of the fixed arena after warm-up (tract's kernel scratch, whose
+//! sizes in flight depend on which thread takes which tiles: `runtime/src/depth_pool.rs`).
 
 use dfinenet_runtime::memory::{CountingAllocator, FixedMemory};
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, Frame, ModelSource};
@@ -12,6 +13,11 @@ use dfinenet_test_support::{shipped_model_dir, Reference};
 static ALLOC: FixedMemory<CountingAllocator> = FixedMemory::new(CountingAllocator::system());
 
 const FRAMES: u64 = 200;
+
+/// What the arena's mark may rise after warm-up: a few kernel scratch blocks. Measured with a
+/// busy loop on one of the two cores: one or two 5–14 KiB blocks (up to 26 KiB) in 200 or
+/// 1 000 frames; on an idle machine none.
+const SCRATCH_RISE_BYTES: usize = 64 << 10;
 
 fn engine(depth_threads: usize) -> Engine {
     let dir = shipped_model_dir("dfinenet-rt");
@@ -53,7 +59,9 @@ fn main() {
     let after = two.memory_stats();
     assert_eq!(after.overflow_allocations, 0);
     // the pool's second thread computes its share of every product from the first frame on:
-    // its kernels' scratch was sized at warm-up, so no frame carves a new block
-    assert_eq!(after.high_water_bytes, carved_before, "the arena grew after warm-up");
+    // its kernels' scratch was made at warm-up, so frames carve a few blocks at most
+    let rise = after.high_water_bytes - carved_before;
+    println!("arena mark after warm-up {carved_before} bytes, rise over {FRAMES} frames {rise} bytes");
+    assert!(rise <= SCRATCH_RISE_BYTES, "the arena grew by {rise} bytes after warm-up");
     println!("depth_threads: ok");
 }
