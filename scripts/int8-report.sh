@@ -55,7 +55,7 @@ for spec in "room 900 handheld" "corridor 900 handheld"; do
     --sensor paper --intrinsics fr1 --moving 1 >/dev/null
   sequences+=("$seq")
 done
-for name in $("$python" -c 'import json; print(" ".join(s["name"] for s in json.load(open("train/real_data_sources.json")) if s["split"] == "validation"))'); do
+for name in $("$python" -c 'import json; print(" ".join(s["name"] for s in json.load(open("train/real_data_sources.json")) if s["split"] == "validation" and s.get("layout") != "kitti_frames"))'); do
   if [ -f "$real/$name/rgb.txt" ]; then sequences+=("$real/$name"); else echo "no $real/$name: skipped" >&2; fi
 done
 for form in "${forms[@]}"; do

@@ -12,9 +12,10 @@ mirrors (``MIRROR/owner+name/repo``, as the fetch tool leaves them) with ``git a
 ``reserved-do-not-use`` are refused by name.
 
 Layouts: ``tum`` (a TUM RGB-D folder, optionally with its ground truth from another
-repository) and ``7scenes`` (Microsoft 7-Scenes frames: frame-N.color.jpg, frame-N.depth.png
+repository), ``7scenes`` (Microsoft 7-Scenes frames: frame-N.color.jpg, frame-N.depth.png
 in mm, frame-N.pose.txt camera-to-world 4×4, camera-intrinsics.txt; ``frame_range`` picks a
-part, so that one recording can give a training and a validation part with a gap between).
+part, so that one recording can give a training and a validation part with a gap between) and
+``kitti_frames`` (single KITTI depth-completion frames with their LiDAR scan, no poses).
 """
 
 from __future__ import annotations
@@ -101,7 +102,27 @@ def _seven_scenes(src: dict, mirror: Path, out: Path) -> None:
     shutil.rmtree(raw)
 
 
-LAYOUTS = {"tum": _tum, "7scenes": _seven_scenes}
+def _kitti_frames(src: dict, mirror: Path, out: Path) -> None:
+    """Single KITTI depth-completion frames (N/rgb.png, N/sparse_depth.png = velodyne_raw,
+    N/gt_depth.png = annotated ground truth, 16-bit, metres × 256) as one folder: rgb/, depth/
+    (the ground truth) and sparse_velodyne/ (the scan, `dfinenet run --sensor velodyne`), a
+    second apart, so that the engine takes each as a new start (a time gap)."""
+    git = _git_dir(mirror, src["repo"])
+    for d in ("rgb", "depth", "sparse_velodyne"):
+        (out / d).mkdir(exist_ok=True)
+    rgb_lines, depth_lines = ["# color images"], ["# depth maps"]
+    for i, frame in enumerate(src["frame_ids"]):
+        t = f"{float(i):.6f}"
+        for d, name in (("rgb", "rgb.png"), ("depth", "gt_depth.png"), ("sparse_velodyne", "sparse_depth.png")):
+            (out / d / f"{t}.png").write_bytes(_show(git, src["commit"], f"{src['path_in_repo']}/{frame}/{name}"))
+        rgb_lines.append(f"{t} rgb/{t}.png")
+        depth_lines.append(f"{t} depth/{t}.png")
+    (out / "rgb.txt").write_text("\n".join(rgb_lines) + "\n")
+    (out / "depth.txt").write_text("\n".join(depth_lines) + "\n")
+    _write_calibration(out, src["intrinsics"], src["depth_factor"])
+
+
+LAYOUTS = {"tum": _tum, "7scenes": _seven_scenes, "kitti_frames": _kitti_frames}
 
 
 def sources(split: str | None = None) -> list[dict]:
