@@ -9,7 +9,8 @@
 #   3. the real validation sequences of train/real_data_sources.json (never trained on),
 #      paper protocol, clean, 32-beam LiDAR, VIO points, ToF and stereo, when they have been extracted
 #      (python -m dfinenet_train.real_data);
-#   4. one real KITTI frame with its own LiDAR scan;
+#   4. one real KITTI frame with its own LiDAR scan (a test), and two more held out for
+#      validation (the kitti_frames source of train/real_data_sources.json);
 #   5. the pose, paper protocol, over longer runs (no baselines): 300 frames of each real
 #      validation sequence, the 60 simulated frames of each test sequence.
 # Two jobs at a time (the machine's two cores).
@@ -48,7 +49,7 @@ for spec in "${split[@]}"; do
     for input in lidar16 lidar32 lidar64 stereo tof vio; do echo "$seq $input $sensor_frames $(basename "$seq")" >>"$jobs"; done
   fi
 done
-for name in $(python3 -c 'import json; print(" ".join(s["name"] for s in json.load(open("train/real_data_sources.json")) if s["split"] == "validation"))'); do
+for name in $(python3 -c 'import json; print(" ".join(s["name"] for s in json.load(open("train/real_data_sources.json")) if s["split"] == "validation" and s.get("layout") != "kitti_frames"))'); do
   if [ -f "$real/$name/rgb.txt" ]; then
     for input in paper clean lidar32 vio tof stereo; do echo "$real/$name $input $real_frames real_$name" >>"$jobs"; done
   else
@@ -100,6 +101,16 @@ if [ -d "$kitti" ]; then
   echo "scored kitti_velodyne" >&2
 else
   echo "no KITTI frame at $kitti: skipped" >&2
+fi
+# Real KITTI frames held out for validation (train/real_data_sources.json, layout kitti_frames:
+# two frames with their own Velodyne scan as input), the same way as the frame above.
+kval="$real/kitti_zsdc_validation"
+if [ -f "$kval/rgb.txt" ]; then
+  "$bin" run --input "$kval" --out "$out/run_kittival_velodyne" --model "$model" --sensor velodyne --quiet >/dev/null
+  "$bin" eval --gt "$kval" --pred "$out/run_kittival_velodyne" --baselines --json "$out/eval_kittival_velodyne.json" >/dev/null
+  echo "scored kittival_velodyne" >&2
+else
+  echo "no $kval (python -m dfinenet_train.real_data kitti_zsdc_validation): skipped" >&2
 fi
 python3 scripts/model_card_table.py "$out" | tee "$out/summary.md"
 if [ "$failed" != 0 ]; then

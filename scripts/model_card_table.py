@@ -111,6 +111,11 @@ for inp in ("paper", "clean"):
     if street and f"{street[0]}_{inp}" in reports:
         print(f"**Depth, {LABELS[inp]}, street (out of the training domain)**\n\n{table(methods(street, inp))}\n")
 
+if "kittival_velodyne" in reports:
+    ms = methods(["kittival"], "velodyne")
+    print("**Depth, two real KITTI frames held out for validation (`kitti_zsdc_validation`, their Velodyne scans as input; chosen on, so not a test)**\n")
+    print(table(ms) + "\n")
+
 if "kitti_velodyne" in reports:
     ms = methods(["kitti"], "velodyne")
     print("**Depth, one real KITTI frame (2011_09_26 drive 0001 frame 5, its Velodyne scan as input; outdoor, out of the training domain)**\n")

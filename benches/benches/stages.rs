@@ -10,6 +10,7 @@ use dfinenet_runtime::preprocess::{
     halve_chw, range_factor, resample_plane, rgb_to_normalised_chw, sparse_depth_to_input, RANGE_LIMIT,
 };
 use dfinenet_runtime::sample_pass_through::SamplePassThrough;
+use dfinenet_runtime::see_through::MorphologicalFill;
 use dfinenet_runtime::{DepthOut, Engine, EngineConfig, ModelSource, RgbImage, SparseDepth};
 use dfinenet_test_support::SyntheticFrame;
 
@@ -97,6 +98,23 @@ fn preprocessing(c: &mut Criterion) {
     c.bench_function("postprocess/sample pass-through 640x480 (70 % accurate samples, 16x16 holes)", |b| {
         b.iter(|| pass.apply(black_box(&mut dense_plane), &holed, &grey))
     });
+    // A far street from a LiDAR beside the camera (KITTI's 1242×375): the pass-through beyond
+    // the training range with samples seen through the foreground, so the morphological fill
+    // is checked for and blended in; and the fill's own check and blend alone.
+    let (mut street_plane, street) = see_through_street(1242, 375);
+    let street = SparseDepth::packed_f32(&street, 1242, 375);
+    let street_grey = vec![128u8; 3 * 1242 * 375];
+    let street_grey = RgbImage::packed(&street_grey, 1242, 375);
+    let stats = pass.apply_beyond_range(&mut street_plane, &street, &street_grey, 1.0);
+    assert!(stats.see_through.weight > 0.0, "the bench must blend the fill: {stats:?}");
+    c.bench_function(
+        "postprocess/sample pass-through 1242x375 beyond the range (LiDAR seen through the foreground)",
+        |b| b.iter(|| pass.apply_beyond_range(black_box(&mut street_plane), &street, &street_grey, 1.0)),
+    );
+    let mut fill = MorphologicalFill::new();
+    c.bench_function("postprocess/morphological fill 1242x375 (check and blend)", |b| {
+        b.iter(|| fill.apply(black_box(&mut street_plane), &street, 1.0))
+    });
     // What one 640×480 frame costs in our own code, outside the graphs (target: ≤ 1 ms).
     c.bench_function(
         "our stages/one 640x480 frame: depth + pose inputs, sparse reduction, range check, sensor-res output and pass-through",
@@ -111,6 +129,22 @@ fn preprocessing(c: &mut Criterion) {
             })
         },
     );
+}
+
+/// A plane 20–30 m away and 64-beam-LiDAR-like samples on it (every fourth row, every other
+/// pixel: 12 %), one in eight (a fixed hash) from 40 m farther: seen through the foreground.
+fn see_through_street(w: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
+    let plane: Vec<f32> = (0..w * h).map(|i| 20.0 + 10.0 * (i % w) as f32 / w as f32).collect();
+    let samples = plane
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| match ((i / w) % 4, i % 2) {
+            (0, 0) if (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 61 == 0 => d + 40.0,
+            (0, 0) => d,
+            _ => 0.0,
+        })
+        .collect();
+    (plane, samples)
 }
 
 /// A sloped plane and samples 1 % off it on 7 % of its pixels (a fixed hash, not random).

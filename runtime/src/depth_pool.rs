@@ -33,8 +33,8 @@
 //! aligns some to 128 bytes, others to 8) or more room gets one of exactly its own size — so
 //! each pool thread frees and takes a buffer a few times a frame, partly through tract's own
 //! per-thread block cache, and which sizes the two threads hold at the same moment depends on
-//! which tiles each takes. On a loaded machine a two-thread engine's arena mark rose by one or
-//! two 5–14 KiB blocks after warm-up, once, over 200 or 1 000 frames; never a system
+//! which tiles each takes. On a loaded machine a two-thread engine's arena mark rose by one to
+//! three 5–14 KiB blocks after warm-up, once, over 200 or 1 000 frames; never a system
 //! allocator call (`tests/tests/depth_threads.rs` bounds the rise).
 
 use std::sync::{Arc, Condvar, Mutex, PoisonError};

@@ -49,6 +49,7 @@ pub mod pose;
 pub mod preprocess;
 pub mod profile;
 pub mod sample_pass_through;
+pub mod see_through;
 mod thread_stats;
 mod worker;
 

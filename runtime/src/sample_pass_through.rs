@@ -25,7 +25,9 @@
 //! input ([`EDGE_DENSE_NONE`] … [`EDGE_DENSE_FULL`]), whose holes are edge dropouts, the pixels
 //! next to a sample take its value too. Where samples are passed through (gain > 0), pixels
 //! at depth steps then take the depth of the samples whose colour they share, as far as the
-//! frame's samples show its colour edges to be its depth edges (`crate::colour_edges`).
+//! frame's samples show its colour edges to be its depth edges (`crate::colour_edges`); and
+//! beyond the training range, where samples show through the foreground, a morphological
+//! fill of the samples is blended in last (`crate::see_through`).
 //! Training's evaluation applies the same rule (`train/dfinenet_train/pass_through.py`).
 //!
 //! Memory: nine filtered rows of residuals and weights, the nearest-sample map's rows, the
@@ -36,6 +38,7 @@ use crate::colour_edges::ColourEdges;
 use crate::cpu::avx2_available;
 use crate::frame::{is_valid_metres, DepthPixels, RgbImage, SparseDepth, MAX_SENSOR_SIDE_PX};
 use crate::nearest_sample::{self, NearestSample};
+use crate::see_through::{MorphologicalFill, SeeThroughStats};
 
 /// Median relative residual |sample / depth − 1| at or below which samples pass fully.
 pub const GATE_FULL: f32 = 0.02;
@@ -133,6 +136,9 @@ pub struct PassThroughStats {
     /// weight of the depth edges from colour (`crate::colour_edges`) beside `gain`; 0 where
     /// `gain` is.
     pub colour_gain: f32,
+    /// Samples seen through the foreground, and the morphological fill's weight in the depth
+    /// (`crate::see_through`; checked where `gain` > 0 and the scene is beyond the range).
+    pub see_through: SeeThroughStats,
 }
 
 impl PassThroughStats {
@@ -145,6 +151,7 @@ impl PassThroughStats {
         hole_gain: 0.0,
         hole_edges: 0.0,
         colour_gain: 0.0,
+        see_through: SeeThroughStats::NONE,
     };
 }
 
@@ -165,6 +172,8 @@ pub struct SamplePassThrough {
     nearest: NearestSample,
     /// The depth edges from colour, after the spread.
     edges: ColourEdges,
+    /// The morphological fill beyond the training range, last.
+    see_through: MorphologicalFill,
     /// Whether this CPU runs the AVX2 build of the filtering (the same arithmetic, 8 lanes).
     avx2: bool,
 }
@@ -185,6 +194,7 @@ impl SamplePassThrough {
             samples: vec![0.0; RING * max_width],
             nearest: NearestSample::with_max_width(max_width),
             edges: ColourEdges::with_max_width(max_width),
+            see_through: MorphologicalFill::with_max_width(max_width.min(crate::see_through::MAX_WIDTH_PX)),
             avx2: avx2_available(),
         }
     }
@@ -223,6 +233,9 @@ impl SamplePassThrough {
         let mut stats = self.gate_and_spread(depth, sparse, w, h, beyond);
         if stats.gain > 0.0 && (rgb.width, rgb.height) == (sparse.width, sparse.height) {
             stats.colour_gain = self.edges.apply(depth, rgb, stats.gain, |y, out| sample_row(sparse, y, out));
+        }
+        if stats.gain > 0.0 && beyond > 0.0 {
+            stats.see_through = self.see_through.apply(depth, sparse, stats.gain * beyond);
         }
         stats
     }
@@ -308,6 +321,7 @@ impl SamplePassThrough {
             hole_gain,
             hole_edges,
             colour_gain: 0.0,
+            see_through: SeeThroughStats::NONE,
         }
     }
 
@@ -475,7 +489,7 @@ pub(crate) fn bit_mask<T>(chunk: &[T], valid: impl Fn(&T) -> bool) -> u64 {
 /// Row `y` of the sparse input in metres, 0 where there is no valid sample (the whole row
 /// where the plane is shorter than its stride says).
 #[inline(always)]
-fn sample_row(sparse: &SparseDepth<'_>, y: usize, out: &mut [f32]) {
+pub(crate) fn sample_row(sparse: &SparseDepth<'_>, y: usize, out: &mut [f32]) {
     let start = y * sparse.stride_px;
     let end = start + out.len();
     match sparse.pixels {
@@ -759,6 +773,40 @@ mod tests {
         assert_eq!(stats.hole_gain, 0.5, "{stats:?}");
         let stats = pass.apply_beyond_range(&mut depth.clone(), &plane, &rgb, f32::NAN);
         assert_eq!(stats.hole_gain, 0.0, "{stats:?}");
+    }
+
+    #[test]
+    fn beyond_the_training_range_see_through_samples_bring_in_the_morphological_fill() {
+        // a surface 20 m away sampled on every fifth pixel, one sample in eight (hashed) from 60 m behind
+        let (w, h) = (100, 60);
+        let street: Vec<f32> = (0..w * h)
+            .map(|i: usize| match i % 5 {
+                0 if (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 60 < 2 => 60.0,
+                0 => 20.0,
+                _ => 0.0,
+            })
+            .collect();
+        let plane = SparseDepth::packed_f32(&street, w as u32, h as u32);
+        let grey = grey(w as u32, h as u32);
+        let rgb = RgbImage::packed(&grey, w as u32, h as u32);
+        let mut pass = SamplePassThrough::with_max_width(128);
+        let net = vec![20.0f32; w * h];
+        let mut within = net.clone();
+        let stats = pass.apply_beyond_range(&mut within, &plane, &rgb, 0.0);
+        assert!(stats.gain > 0.0 && stats.see_through == SeeThroughStats::NONE, "{stats:?}");
+        let mut beyond = net.clone();
+        let stats = pass.apply_beyond_range(&mut beyond, &plane, &rgb, 1.0);
+        assert!(stats.see_through.share > 0.05, "{stats:?}");
+        assert_eq!(stats.see_through.weight, stats.gain * crate::see_through::BLEND, "{stats:?}");
+        // the see-through samples pull the depth towards 60 m less where the fill keeps the surface
+        let pulled = |d: &[f32]| d.iter().map(|&v| (v - 20.0).abs()).sum::<f32>();
+        assert!(pulled(&beyond) < 0.75 * pulled(&within), "{} against {}", pulled(&beyond), pulled(&within));
+        // noisy samples (the gate keeps the net): no fill either
+        let noisy: Vec<f32> =
+            street.iter().enumerate().map(|(i, &s)| if s > 0.0 && i % 2 == 0 { 1.5 * s } else { s }).collect();
+        let stats =
+            pass.apply_beyond_range(&mut net.clone(), &SparseDepth::packed_f32(&noisy, w as u32, h as u32), &rgb, 1.0);
+        assert!(stats.gain == 0.0 && stats.see_through == SeeThroughStats::NONE, "{stats:?}");
     }
 
     #[test]

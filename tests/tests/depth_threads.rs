@@ -15,7 +15,7 @@ static ALLOC: FixedMemory<CountingAllocator> = FixedMemory::new(CountingAllocato
 const FRAMES: u64 = 200;
 
 /// What the arena's mark may rise after warm-up: a few kernel scratch blocks. Measured with a
-/// busy loop on one of the two cores: one or two 5–14 KiB blocks (up to 26 KiB) in 200 or
+/// busy loop on one of the two cores: one to three 5–14 KiB blocks (up to 31 KiB) in 200 or
 /// 1 000 frames; on an idle machine none.
 const SCRATCH_RISE_BYTES: usize = 64 << 10;
 

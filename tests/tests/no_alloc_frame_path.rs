@@ -44,6 +44,18 @@ fn main() {
     let colours = RgbImage::packed(&colours, 640, 480);
     let mut pass = SamplePassThrough::new();
     let (mut gain, mut colour_gain) = (0.0, 0.0);
+    // a far street seen by a LiDAR beside the camera: samples on a surface 20 m away, one in
+    // eight (hashed) from 60 m behind it (see-through), for the morphological fill beyond the range
+    let street: Vec<f32> = (0..640 * 480)
+        .map(|i: usize| match i % 5 {
+            0 if (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 60 < 2 => 60.0,
+            0 => 20.0,
+            _ => 0.0,
+        })
+        .collect();
+    let street = SparseDepth::packed_f32(&street, 640, 480);
+    let mut far = vec![20.0f32; 640 * 480];
+    let mut see_through_weight = 0.0;
     let mut factor = 1.0;
 
     CountingAllocator::arm();
@@ -56,6 +68,7 @@ fn main() {
             resample_plane(&sparse, w, h, &mut sensor, 640, 480);
             let stats = pass.apply(&mut plane, &samples, &colours);
             (gain, colour_gain) = (stats.gain, stats.colour_gain);
+            see_through_weight = pass.apply_beyond_range(&mut far, &street, &colours, 1.0).see_through.weight;
         }
         let rel = isometry_from_vec6(&[0.01, 0.0, 0.02, 0.001, 0.002, 0.003]);
         let world = trajectory.push(&rel);
@@ -68,4 +81,5 @@ fn main() {
     assert_eq!(gain, 1.0, "the pass-through must have filtered");
     assert!(factor < 1.0, "the range check must have found a far scene: {factor}");
     assert!(colour_gain > 0.0, "the depth edges from colour must have acted");
+    assert!(see_through_weight > 0.0, "the morphological fill must have been blended in");
 }
