@@ -30,7 +30,8 @@ pub const SEE_THROUGH_NONE: f32 = 0.005;
 /// Share from which the fill is blended in fully (as far as the other gates allow).
 pub const SEE_THROUGH_FULL: f32 = 0.015;
 /// The fill's weight in the blend when every gate is open: on the two real validation
-/// frames 0.4, 0.5 and 0.6 gave 2084–2105 and 2319–2356 mm; 0.5 is the middle.
+/// frames 0.4, 0.5 and 0.6 gave 2099 / 2134 / 2190 and 2364 / 2341 / 2337 mm (the first
+/// frame prefers less, the second more); 0.5 is the middle.
 pub const BLEND: f32 = 0.5;
 /// Depth the samples are inverted against (IP-Basic's 100 m): beyond it a sample is ignored.
 pub const INVERT_M: f32 = 100.0;
