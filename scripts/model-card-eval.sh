@@ -82,6 +82,13 @@ pose() { # sequence frames name
 export -f pose
 awk -v n="$pose_frames" -v m="$sim_frames" '$2 == "paper" { print $1, ($4 ~ /^real_/ ? n : m), $4 }' "$jobs" | xargs -r -P 2 -L 1 bash -c 'pose "$@"' _ || failed=1
 
+# Real KITTI frames: the folder's own Velodyne scans as the sensor input, the classical
+# baselines on the same samples. Writes OUT_DIR/eval_<name>_velodyne.json.
+velodyne() { # folder name
+  "$bin" run --input "$1" --out "$out/run_$2_velodyne" --model "$model" --sensor velodyne --quiet >/dev/null
+  "$bin" eval --gt "$1" --pred "$out/run_$2_velodyne" --baselines --json "$out/eval_$2_velodyne.json" >/dev/null
+  echo "scored $2_velodyne" >&2
+}
 # One real frame: KITTI depth completion 2011_09_26 drive 0001 frame 5 (CC BY-NC-SA; read in
 # place from the shared data folder, never copied into the project), laid out as a one-frame
 # TUM folder of symbolic links: RGB image_02, its projected Velodyne scan as the sensor input,
@@ -96,19 +103,15 @@ if [ -d "$kitti" ]; then
   echo "0.000000 rgb/0.000000.png" >"$k/rgb.txt"
   echo "0.000000 depth/0.000000.png" >"$k/depth.txt"
   printf 'width 1242\nheight 375\nfx 721.5377\nfy 721.5377\ncx 609.5593\ncy 172.8540\ndepth_factor 256\n' >"$k/calibration.txt"
-  "$bin" run --input "$k" --out "$out/run_kitti_velodyne" --model "$model" --sensor velodyne --quiet >/dev/null
-  "$bin" eval --gt "$k" --pred "$out/run_kitti_velodyne" --baselines --json "$out/eval_kitti_velodyne.json" >/dev/null
-  echo "scored kitti_velodyne" >&2
+  velodyne "$k" kitti
 else
   echo "no KITTI frame at $kitti: skipped" >&2
 fi
 # Real KITTI frames held out for validation (train/real_data_sources.json, layout kitti_frames:
-# two frames with their own Velodyne scan as input), the same way as the frame above.
+# two frames), the same way as the frame above.
 kval="$real/kitti_zsdc_validation"
 if [ -f "$kval/rgb.txt" ]; then
-  "$bin" run --input "$kval" --out "$out/run_kittival_velodyne" --model "$model" --sensor velodyne --quiet >/dev/null
-  "$bin" eval --gt "$kval" --pred "$out/run_kittival_velodyne" --baselines --json "$out/eval_kittival_velodyne.json" >/dev/null
-  echo "scored kittival_velodyne" >&2
+  velodyne "$kval" kittival
 else
   echo "no $kval (python -m dfinenet_train.real_data kitti_zsdc_validation): skipped" >&2
 fi
