@@ -11,8 +11,9 @@
 #      (python -m dfinenet_train.real_data);
 #   4. one real KITTI frame with its own LiDAR scan (a test), and two more held out for
 #      validation (the kitti_frames source of train/real_data_sources.json);
-#   5. the pose, paper protocol, over longer runs (no baselines): 300 frames of each real
-#      validation sequence, the 60 simulated frames of each test sequence.
+#   5. the pose, paper protocol and clean 7 % (where the refinement's depth term runs), over
+#      longer runs (no baselines): 300 frames of each real validation sequence, the 60
+#      simulated frames of each test sequence.
 # Two jobs at a time (the machine's two cores).
 #
 #   bash scripts/model-card-eval.sh [OUT_DIR]     (default /var/tmp/dfinenet-model-card)
@@ -70,17 +71,20 @@ failed=0
 xargs -P 2 -L 1 bash -c 'score "$@"' _ <"$jobs" || failed=1
 
 # Pose over longer runs than the depth's (no baselines to compute, so cheap): paper-protocol
-# input, DFN_EVAL_POSE_FRAMES of each real validation sequence (default 300, 10 s at 30 Hz),
-# every simulated frame of the test split. Writes OUT_DIR/pose_<sequence>.json.
+# input and clean 7 %, DFN_EVAL_POSE_FRAMES of each real validation sequence (default 300,
+# 10 s at 30 Hz), every simulated frame of the test split. Writes OUT_DIR/pose_<sequence>.json
+# (paper) and OUT_DIR/poseclean_<sequence>.json.
 pose_frames="${DFN_EVAL_POSE_FRAMES:-300}"
-pose() { # sequence frames name
-  "$bin" run --input "$1" --out "$out/pose_run_$3" --model "$model" --corrupt paper --seed 1 --frames "$2" --quiet >/dev/null &&
-    "$bin" eval --gt "$1" --pred "$out/pose_run_$3" --frames "$2" --json "$out/pose_$3.json" >/dev/null ||
-    { echo "FAILED pose $3" >&2; return 1; }
-  echo "pose $3" >&2
+pose() { # sequence frames name input
+  local tag=pose; [ "$4" = paper ] || tag="pose$4"
+  "$bin" run --input "$1" --out "$out/${tag}_run_$3" --model "$model" --corrupt "$4" --seed 1 --frames "$2" --quiet >/dev/null &&
+    "$bin" eval --gt "$1" --pred "$out/${tag}_run_$3" --frames "$2" --json "$out/${tag}_$3.json" >/dev/null ||
+    { echo "FAILED $tag $3" >&2; return 1; }
+  echo "$tag $3" >&2
 }
 export -f pose
-awk -v n="$pose_frames" -v m="$sim_frames" '$2 == "paper" { print $1, ($4 ~ /^real_/ ? n : m), $4 }' "$jobs" | xargs -r -P 2 -L 1 bash -c 'pose "$@"' _ || failed=1
+awk -v n="$pose_frames" -v m="$sim_frames" '$2 == "paper" { f = ($4 ~ /^real_/ ? n : m); print $1, f, $4, "paper"; print $1, f, $4, "clean" }' "$jobs" |
+  xargs -r -P 2 -L 1 bash -c 'pose "$@"' _ || failed=1
 
 # Real KITTI frames: the folder's own Velodyne scans as the sensor input, the classical
 # baselines on the same samples. Writes OUT_DIR/eval_<name>_velodyne.json.

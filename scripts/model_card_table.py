@@ -207,5 +207,16 @@ if pose_verdicts:
         runs = [o.get(k) or {} for k in KINDS]
         print(f"| {s} | {cells(runs, 'ate_rmse_m', 1, '.3f')} | {cells(runs, 'ate_scaled_rmse_m', 1, '.3f')} | {cells(runs, 'rpe_1s_trans_rmse_m', 1000, '.0f')} | {cells(runs, 'rpe_1s_rot_rmse_deg', 1, '.2f')} |")
 
+# Pose with accurate samples (clean 7 %): the refinement's depth term runs (docs/design.md §3,
+# "Pose refinement"); not a target, the issue's are under the paper protocol above.
+clean_runs = {p.stem[len("poseclean_") :]: json.loads(p.read_text())["ours"] for p in sorted(out.glob("poseclean_*.json"))}
+if clean_runs:
+    print("\n**Pose with accurate samples (clean 7 %: the refinement's depth term runs), same sequences: ours / identity / CV own / CV true** (not a target: those are under the paper protocol above)\n")
+    print("| sequence | frames | RPE trans (mm) | RPE rot (deg) | path scale (ours) | ATE sim(3) (m) |")
+    print("|---|---:|---|---|---:|---|")
+    for s, o in clean_runs.items():
+        runs = [o.get(k) or {} for k in KINDS]
+        print(f"| {s} | {runs[0]['poses']} | {cells(runs, 'rpe_trans_rmse_m', 1000, '.1f')} | {cells(runs, 'rpe_rot_rmse_deg', 1, '.3f')} | {runs[0].get('path_scale', 0.0):.2f} | {cells(runs, 'ate_scaled_rmse_m', 1, '.3f')} |")
+
 passed = sum(ok for _, ok in verdicts)
 print(f"\n**Depth targets: {passed} of {len(verdicts)} PASS**" + "".join(f"\n- {'PASS' if ok else 'FAIL'}: {w}" for w, ok in verdicts))

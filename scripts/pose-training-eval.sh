@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The pose on the training sequences that the pose refinement's constants were chosen on
-# (runtime/src/align.rs, docs/design.md §3 "Pose refinement"): paper-protocol input (seed 1),
+# (runtime/src/align/, docs/design.md §3 "Pose refinement"): paper-protocol input (seed 1;
+# DFN_POSE_CORRUPT=clean, lidar64, tof, … for another of `dfinenet run --corrupt`'s models),
 # `dfinenet run` then `dfinenet eval`, one line per sequence with the RPE per frame
 # (translation mm / rotation deg) of ours, identity, the constant-velocity prior from our own
 # past and from the true past, and our path scale. Never the held-out or reserved sequences:
@@ -17,6 +18,7 @@ bin="${DFINENET_BIN:-$CARGO_TARGET_DIR/debug/dfinenet}"
 [ -x "$bin" ] || { echo "no $bin: cargo build --workspace --all-targets --locked" >&2; exit 1; }
 out="${1:-/var/tmp/dfinenet-pose-train}"
 real="${DFN_REAL:-/var/tmp/dfinenet-real}"
+corrupt="${DFN_POSE_CORRUPT:-paper}"
 export RUST_LOG="${RUST_LOG:-warn}"
 mkdir -p "$out"
 seqs=()
@@ -34,7 +36,7 @@ else
 fi
 one() { # sequence frames
   local name; name=$(basename "$1")
-  "$bin" run --input "$1" --out "$out/run_$name" --model models/dfinenet-rt --corrupt paper --seed 1 --frames "$2" --quiet >/dev/null &&
+  "$bin" run --input "$1" --out "$out/run_$name" --model models/dfinenet-rt --corrupt "$corrupt" --seed 1 --frames "$2" --quiet >/dev/null &&
     "$bin" eval --gt "$1" --pred "$out/run_$name" --frames "$2" --json "$out/eval_$name.json" >/dev/null &&
     python3 - "$out/eval_$name.json" "$name" <<'EOF'
 import json, sys
@@ -44,7 +46,7 @@ kinds = ("pose", "identity_pose", "constant_velocity_pose", "constant_velocity_t
 print(f"| {sys.argv[2]} | " + " | ".join(cell(k) for k in kinds) + f" | {o['pose']['path_scale']:.3f} |")
 EOF
 }
-export -f one; export bin out
+export -f one; export bin out corrupt
 echo "| sequence | ours | identity | CV own | CV true | path scale |"
 echo "|---|---|---|---|---|---:|"
 printf '%s\n' "${seqs[@]}" | xargs -P 2 -L 1 bash -c 'one "$@"' _ | sort

@@ -17,6 +17,19 @@ pub struct Recorded {
 /// # Errors
 /// The simulator refused the config.
 pub fn record(width: u32, height: u32, n: usize) -> Result<Vec<Recorded>, Box<dyn std::error::Error>> {
+    record_with(width, height, n, SensorModel::PAPER)
+}
+
+/// [`record`] with another sensor model.
+///
+/// # Errors
+/// The simulator refused the config.
+pub fn record_with(
+    width: u32,
+    height: u32,
+    n: usize,
+    sensor: SensorModel,
+) -> Result<Vec<Recorded>, Box<dyn std::error::Error>> {
     let camera = Camera {
         width,
         height,
@@ -29,7 +42,7 @@ pub fn record(width: u32, height: u32, n: usize) -> Result<Vec<Recorded>, Box<dy
         frames: n,
         seed: 77,
         camera,
-        sensors: vec![SensorModel::PAPER],
+        sensors: vec![sensor],
         ..SequenceConfig::default()
     })?;
     Ok((0..n)

@@ -112,7 +112,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
     let mut trajectory =
         String::from("# dfinenet run: T_world<-cam, world = first camera\n# timestamp tx ty tz qx qy qz qw\n");
     let mut timings =
-        String::from("timestamp,preprocess_ms,depth_graph_ms,pose_graph_ms,postprocess_ms,pose_refine_ms,total_ms,flags,refine_start,refined,refine_iterations,refine_cost,refine_inlier_share,refine_warped_share,pass_through_gain,pass_through_averaged_gain,pass_through_hole_gain,pass_through_hole_edges,pass_through_median_residual,pass_through_colour_gain,see_through_share,see_through_weight,depth_range_factor\n");
+        String::from("timestamp,preprocess_ms,depth_graph_ms,pose_graph_ms,postprocess_ms,pose_refine_ms,total_ms,flags,refine_start,refined,refine_iterations,refine_cost,refine_inlier_share,refine_warped_share,refine_depth_samples,pass_through_gain,pass_through_averaged_gain,pass_through_hole_gain,pass_through_hole_edges,pass_through_median_residual,pass_through_colour_gain,see_through_share,see_through_weight,depth_range_factor\n");
     let mut totals_ms = Vec::with_capacity(n);
     let mut scores = report::Scorer::default();
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(n as u64) };
@@ -152,7 +152,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
         let (t, q) = (r.timings, r.pose_refine);
         let _ = writeln!(
             timings,
-            "{stamp},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:?},{},{},{:.5},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.5},{:.3},{:.4},{:.3},{:.4}",
+            "{stamp},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:?},{},{},{:.5},{:.3},{:.3},{},{:.3},{:.3},{:.3},{:.3},{:.5},{:.3},{:.4},{:.3},{:.4}",
             ms(t.preprocess),
             ms(t.depth_graph),
             ms(t.pose_graph),
@@ -166,6 +166,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
             q.cost,
             q.inlier_share,
             q.warped_share,
+            q.depth_samples,
             r.pass_through.gain,
             r.pass_through.averaged_gain,
             r.pass_through.hole_gain,

@@ -725,6 +725,7 @@ impl Engine {
         if let (Some(aligner), true, Some(_)) = (self.aligner.as_mut(), admission.use_previous, pose) {
             if aligner.has_previous() {
                 let k = frame.intrinsics.scaled(frame.size(), self.metadata.depth_size);
+                aligner.set_current_samples(&frame.depth, &frame.intrinsics, admission.valid_depth_px as usize);
                 (prev_from_current, quality) = aligner.align(&k, &network, prior.as_ref());
                 if !quality.refined {
                     admission.flags |= FrameFlags::POSE_NOT_REFINED;

@@ -25,7 +25,7 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 fn depth_and_pose_match_onnxruntime() {
     let _serial = one_at_a_time();
     let reference = Reference::load();
-    // the graphs' own outputs: the pose refinement (tested in runtime/src/align.rs and
+    // the graphs' own outputs: the pose refinement (tested in runtime/src/align/ and
     // bad_input.rs) would replace the graph's pose
     let mut engine = Engine::new(EngineConfig { refine_pose: false, ..fixture_config() }).unwrap();
     assert_eq!(engine.depth_size(), (reference.width, reference.height));

@@ -17,10 +17,11 @@ use std::time::{Duration, Instant};
 
 use clap::{Parser, ValueEnum};
 use dfinenet_benches::machine::{peak_rss_mib, process_cpu_seconds, Machine};
-use dfinenet_benches::recorded::{record, Recorded};
+use dfinenet_benches::recorded::{record_with, Recorded};
 use dfinenet_runtime::{
     DepthOut, Engine, EngineConfig, Frame, FrameThreads, Intrinsics, ModelSource, RgbImage, SparseDepth,
 };
+use dfinenet_sim::SensorModel;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
@@ -97,6 +98,14 @@ struct Args {
     /// Write the report as JSON here too.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// The frames' sparse depth: the simulator's sensor model (paper: the paper's 7 % with
+    /// σ = 0.5·D; clean: 7 % exact, where the pose refinement's depth term runs).
+    #[arg(long, default_value = "paper", value_parser = parse_sensor)]
+    sensor: SensorModel,
+}
+
+fn parse_sensor(name: &str) -> Result<SensorModel, String> {
+    SensorModel::parse(name).ok_or_else(|| format!("unknown sensor {name:?}: one of {:?}", SensorModel::NAMES))
 }
 
 /// Where one frame's time went, from the stage timings the Rust API reports.
@@ -363,6 +372,8 @@ struct Report {
     fixed_memory_high_water_bytes: usize,
     depth_model: String,
     pose_model: String,
+    /// The frames' sparse depth (`--sensor`).
+    sparse_input: String,
     sensor: [u32; 2],
     depth_size: [u32; 2],
     warmup_frames: u64,
@@ -500,7 +511,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (w, h) = (budget.sensor_width, budget.sensor_height);
     let frames = args.frames.unwrap_or(budget.frames);
     let runs = args.runs.unwrap_or(budget.runs).max(1);
-    let recorded = record(w, h, 16)?;
+    let recorded = record_with(w, h, 16, args.sensor)?;
     let mut driver = Driver::new(args.api, args.memory, &depth, &pose, args.pin, args.depth_threads)?;
     let (mw, mh) = driver.model_size();
     let mut out = vec![0.0f32; (mw * mh) as usize];
@@ -570,6 +581,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         fixed_memory_high_water_bytes: dfinenet_runtime::memory::stats().high_water_bytes,
         depth_model: depth.display().to_string(),
         pose_model: pose.display().to_string(),
+        sparse_input: args.sensor.name(),
         sensor: [w, h],
         depth_size: [mw, mh],
         warmup_frames: budget.warmup_frames,

@@ -28,6 +28,8 @@ use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector
 use crate::cpu::avx2_available;
 use crate::frame::{is_valid_metres, Intrinsics, SparseDepth};
 
+mod depth_term;
+
 /// Pyramid levels: the depth input resolution and three halvings (320×240 → … → 40×30). The
 /// finest level is twice the pose graph's input: at 160×120 the rotation came out 4× worse
 /// on a simulated hand-held room (0.117° against 0.029° per frame, 150 frames of a training
@@ -124,6 +126,9 @@ pub struct AlignQuality {
     pub inlier_share: f32,
     /// Share of reference pixels that warped inside the current image.
     pub warped_share: f32,
+    /// Depth samples of the current frame that the depth term fitted on the finest level
+    /// (0: the term was not used — too few samples, or too noisy to help).
+    pub depth_samples: u32,
 }
 
 /// One level's images, depth and the reference pixels' precomputed terms.
@@ -180,6 +185,8 @@ pub struct DirectAligner {
     previous_depth: Vec<f32>,
     /// The row pass of the depth median.
     median_scratch: Vec<f32>,
+    /// The current frame's depth samples, for the depth term.
+    samples: depth_term::Samples,
     has_previous: bool,
 }
 
@@ -193,6 +200,7 @@ impl DirectAligner {
             current_depth: vec![0.0; n],
             previous_depth: vec![0.0; n],
             median_scratch: vec![0.0; n],
+            samples: depth_term::Samples::new(),
             has_previous: false,
         }
     }
@@ -244,6 +252,24 @@ impl DirectAligner {
         crate::preprocess::resample_plane(depth, width, height, &mut self.current_depth, first.width, first.height);
     }
 
+    /// The current frame's depth samples for the depth term, with `k` the intrinsics at
+    /// their own resolution (any) and `valid` how many valid samples it has (the engine
+    /// counts them when it admits the frame; it sets the stride over them). Until this is
+    /// called for a frame, the alignment runs on the image alone.
+    pub fn set_current_samples(&mut self, depth: &SparseDepth<'_>, k: &Intrinsics, valid: usize) {
+        self.samples.set(depth, k, valid);
+    }
+
+    /// What the depth term fits at level `l` (`k`: the finest level's intrinsics): the
+    /// samples against the previous depth of that level, or of the second at the finest.
+    fn depth_fit(&self, l: usize, k: &Intrinsics) -> Option<DepthFit<'_>> {
+        if self.samples.used() < depth_term::MIN_POINTS {
+            return None;
+        }
+        let r = l.max(1).min(self.levels.len().saturating_sub(1));
+        Some(DepthFit { samples: &self.samples, level: self.levels.get(r)?, k: level_intrinsics(k, r) })
+    }
+
     /// The reference depth of every level from the previous frame's depth: a median at the
     /// second level, because a depth net fed noisy samples leaves outliers in its depth, and
     /// an outlier too near has a large inverse depth, so its Jacobian dominates the normal
@@ -293,6 +319,7 @@ impl DirectAligner {
         for level in &mut self.levels {
             std::mem::swap(&mut level.current, &mut level.previous);
         }
+        self.samples.clear();
         std::mem::swap(&mut self.current_depth, &mut self.previous_depth);
         self.has_previous = true;
     }
@@ -329,7 +356,7 @@ impl DirectAligner {
             for (start, prev_from_cur) in candidates.into_iter().flatten() {
                 let from = prev_from_cur.inverse();
                 let mut at = from;
-                quality.iterations += gauss_newton(level, &kc, &mut at, iterations, full_step(prior.as_ref()));
+                quality.iterations += gauss_newton(level, &kc, &mut at, iterations, None, full_step(prior.as_ref()));
                 let n = accumulate(level, &kc, &at, false);
                 let cost = if n.warped * 4 >= level.used.max(1) { n.cost / n.warped as f64 } else { f64::INFINITY };
                 if cost < best.3 {
@@ -340,29 +367,55 @@ impl DirectAligner {
         quality.start = best.0;
         let start = best.1;
         let mut cur_from_prev = best.2;
+        // the depth term joins the finer levels if enough samples fit the coarse answer
+        let with_depth = self
+            .depth_fit(coarsest, k)
+            .and_then(|fit| depth_normal(&fit, &cur_from_prev, false))
+            .is_some_and(|d| d.inliers as f32 >= depth_term::MIN_INLIER_SHARE * d.warped as f32);
         for l in (0..coarsest).rev() {
             let (Some(level), Some(&iterations)) = (self.levels.get(l), ITERATIONS.get(l)) else { continue };
-            quality.iterations +=
-                gauss_newton(level, &level_intrinsics(k, l), &mut cur_from_prev, iterations, full_step(prior.as_ref()));
+            let fit = if with_depth { self.depth_fit(l, k) } else { None };
+            quality.iterations += gauss_newton(
+                level,
+                &level_intrinsics(k, l),
+                &mut cur_from_prev,
+                iterations,
+                fit.as_ref(),
+                full_step(prior.as_ref()),
+            );
         }
         let Some(finest) = self.levels.first() else { return (*network, quality) };
         let kf = level_intrinsics(k, 0);
         let at_start = accumulate(finest, &kf, &start, false);
         let refined = accumulate(finest, &kf, &cur_from_prev, false);
+        let finest_fit = if with_depth { self.depth_fit(0, k) } else { None };
+        let depth_at = |at: &Isometry3<f64>| finest_fit.as_ref().and_then(|fit| depth_normal(fit, at, false));
+        let depths = match (depth_at(&start), depth_at(&cur_from_prev)) {
+            (Some(a), Some(b)) => Some((a, b)),
+            _ => None,
+        };
+        quality.depth_samples = depths.as_ref().map_or(0, |(_, d)| d.warped as u32);
         let used = finest.used.max(1) as f32;
         let mean = |n: &Normal| if n.warped > 0 { n.cost / n.warped as f64 } else { f64::INFINITY };
         let inlier_share = |n: &Normal| if n.warped > 0 { n.inliers as f32 / n.warped as f32 } else { 0.0 };
-        // with a prior the refinement minimises photometric cost plus prior, so that is what
-        // it must have lowered: on the refined fit's residual scale
-        let total = |n: &Normal, at: &Isometry3<f64>| match &prior {
-            Some(prior) if n.warped > 0 && refined.warped > 0 => {
-                n.cost / MotionPrior::residual_variance(&refined) + prior.cost(at)
+        // with a prior or the depth term the refinement minimises the sum of the terms, each
+        // on the refined fit's residual scale, so that is what it must have lowered
+        let total = |n: &Normal, d: Option<&Normal>, at: &Isometry3<f64>| {
+            if (prior.is_none() && depths.is_none()) || n.warped == 0 || refined.warped == 0 {
+                return mean(n);
             }
-            _ => mean(n),
+            let depth = match (d, &depths) {
+                (Some(d), Some((_, refined_depth))) => {
+                    depth_term::WEIGHT * d.cost / depth_term::residual_variance(refined_depth)
+                }
+                _ => 0.0,
+            };
+            n.cost / MotionPrior::residual_variance(&refined) + depth + prior.as_ref().map_or(0.0, |p| p.cost(at))
         };
         let keep = refined.warped as f32 >= MIN_WARPED_SHARE * used
             && inlier_share(&refined) >= MIN_INLIER_SHARE
-            && total(&refined, &cur_from_prev) <= total(&at_start, &start);
+            && total(&refined, depths.as_ref().map(|(_, b)| b), &cur_from_prev)
+                <= total(&at_start, depths.as_ref().map(|(a, _)| a), &start);
         let (answer, stats) = if keep { (cur_from_prev, &refined) } else { (start, &at_start) };
         quality.refined = keep;
         quality.cost = if stats.warped > 0 { mean(stats) as f32 } else { 0.0 };
@@ -373,18 +426,20 @@ impl DirectAligner {
 }
 
 /// Up to `iterations` Gauss–Newton steps on `level`, each solved by `solve` from the
-/// photometric normal equations at the current estimate (fewer on a negligible step or a
-/// singular system); returns how many ran.
+/// photometric normal equations at the current estimate and the depth term's where there is
+/// one (fewer on a negligible step or a singular system); returns how many ran.
 fn gauss_newton(
     level: &Level,
     k: &[f32; 4],
     cur_from_prev: &mut Isometry3<f64>,
     iterations: u32,
-    solve: impl Fn(Normal, &Isometry3<f64>) -> Option<Vector6<f64>>,
+    depth: Option<&DepthFit<'_>>,
+    solve: impl Fn(Normal, Option<Normal>, &Isometry3<f64>) -> Option<Vector6<f64>>,
 ) -> u32 {
     for ran in 1..=iterations {
         let n = accumulate(level, k, cur_from_prev, true);
-        let Some(step) = solve(n, cur_from_prev).filter(|s| s.iter().all(|v| v.is_finite())) else { return ran };
+        let d = depth.and_then(|fit| depth_normal(fit, cur_from_prev, true));
+        let Some(step) = solve(n, d, cur_from_prev).filter(|s| s.iter().all(|v| v.is_finite())) else { return ran };
         // inverse compositional update: T ← T · exp(Δ)⁻¹
         *cur_from_prev *= exp_se3(&step).inverse();
         if step.norm() < NEGLIGIBLE_STEP {
@@ -394,9 +449,45 @@ fn gauss_newton(
     iterations
 }
 
-/// The six-degree step, with the prior's term when there is a prior.
-fn full_step(prior: Option<&MotionPrior>) -> impl Fn(Normal, &Isometry3<f64>) -> Option<Vector6<f64>> + '_ {
-    move |mut n, cur_from_prev| {
+/// The depth term at one level: the current frame's samples against a level's previous
+/// depth, with that level's intrinsics.
+struct DepthFit<'a> {
+    samples: &'a depth_term::Samples,
+    level: &'a Level,
+    k: [f32; 4],
+}
+
+/// The depth term's equations (`None` where too few samples land on depth).
+fn depth_normal(fit: &DepthFit<'_>, cur_from_prev: &Isometry3<f64>, normal: bool) -> Option<Normal> {
+    let level = fit.level;
+    let d = depth_term::accumulate(fit.samples, &level.depth, level.width, level.height, &fit.k, cur_from_prev, normal);
+    (d.warped >= depth_term::MIN_POINTS).then_some(d)
+}
+
+/// The image's equations and the depth term's as information: each divided by its residual
+/// variance at the current estimate, so that they and the prior's can be summed. With the
+/// image alone and no prior they are left as they are (the step is the same).
+fn information(mut n: Normal, depth: Option<Normal>, with_prior: bool) -> Normal {
+    if depth.is_none() && !with_prior {
+        return n;
+    }
+    let s = 1.0 / MotionPrior::residual_variance(&n);
+    n.h *= s;
+    n.g *= s;
+    if let Some(d) = depth {
+        let sd = depth_term::WEIGHT / depth_term::residual_variance(&d);
+        n.h += d.h * sd;
+        n.g += d.g * sd;
+    }
+    n
+}
+
+/// The six-degree step, with the depth term's and the prior's equations where there are.
+fn full_step(
+    prior: Option<&MotionPrior>,
+) -> impl Fn(Normal, Option<Normal>, &Isometry3<f64>) -> Option<Vector6<f64>> + '_ {
+    move |n, depth, cur_from_prev| {
+        let mut n = information(n, depth, prior.is_some());
         if let Some(prior) = prior {
             prior.add_to(&mut n, cur_from_prev);
         }
@@ -404,8 +495,8 @@ fn full_step(prior: Option<&MotionPrior>) -> impl Fn(Normal, &Isometry3<f64>) ->
     }
 }
 
-/// The step of the rotation alone: the rotation block of the normal equations.
-fn rotation_step(n: Normal, _: &Isometry3<f64>) -> Option<Vector6<f64>> {
+/// The step of the rotation alone: the rotation block of the image's normal equations.
+fn rotation_step(n: Normal, _: Option<Normal>, _: &Isometry3<f64>) -> Option<Vector6<f64>> {
     let h = n.h.fixed_view::<3, 3>(3, 3).into_owned();
     let g = n.g.fixed_rows::<3>(3).into_owned();
     let w = h.cholesky()?.solve(&g);
@@ -417,15 +508,15 @@ fn rotation_step(n: Normal, _: &Isometry3<f64>) -> Option<Vector6<f64>> {
 /// trades the turn for a sideways shift), a rotation-only fit has no such trade.
 fn rotation_from_identity(level: &Level, k: &[f32; 4]) -> Isometry3<f64> {
     let mut cur_from_prev = Isometry3::identity();
-    gauss_newton(level, k, &mut cur_from_prev, ROTATION_START_ITERATIONS, rotation_step);
+    gauss_newton(level, k, &mut cur_from_prev, ROTATION_START_ITERATIONS, None, rotation_step);
     cur_from_prev.inverse()
 }
 
 /// The constant-velocity prior as a term of the Gauss–Newton cost (Kerl et al. 2013):
 /// ½·eᵀΛe with e the motion from the prior to the estimate, Λ the inverse of how far a
 /// frame's motion departs from the last one. The photometric normal equations are scaled to
-/// information by the level's residual variance at the current estimate, so a blurred or
-/// badly fitting frame leans on the prior and a sharp one hardly at all.
+/// information by the level's residual variance at the current estimate ([`information`]),
+/// so a blurred or badly fitting frame leans on the prior and a sharp one hardly at all.
 struct MotionPrior {
     cur_from_prev: Isometry3<f64>,
     information: Vector6<f64>,
@@ -457,16 +548,14 @@ impl MotionPrior {
         (2.0 * n.cost / n.warped.max(1) as f64).max(1e-6)
     }
 
-    /// Adds the prior to the step's equations: with the update T·exp(δ)⁻¹, the departure
-    /// after the step is e − δ to first order, so Λ joins H and Λe joins g.
+    /// Adds the prior to the step's equations, already scaled to information: with the
+    /// update T·exp(δ)⁻¹, the departure after the step is e − δ to first order, so Λ joins H
+    /// and Λe joins g.
     fn add_to(&self, n: &mut Normal, cur_from_prev: &Isometry3<f64>) {
         if n.warped == 0 {
             return;
         }
-        let s = 1.0 / Self::residual_variance(n);
         let e = self.departure(cur_from_prev);
-        n.h *= s;
-        n.g *= s;
         n.h += Matrix6::from_diagonal(&self.information);
         n.g += e.component_mul(&self.information);
     }
@@ -830,18 +919,61 @@ mod tests {
     }
 
     fn render_textured(prev_from_cur: &Isometry3<f64>, texture: fn(f64, f64) -> f32) -> Vec<f32> {
+        render_slanted(prev_from_cur, texture, 0.0).0
+    }
+
+    /// The surface Z = 2 m + `slope`·|Y| of the first camera (a plane for 0, else a valley
+    /// along X), textured, seen from `prev_from_cur`: the image as normalised CHW
+    /// grey-in-RGB and each pixel's depth in that camera (m).
+    fn render_slanted(
+        prev_from_cur: &Isometry3<f64>,
+        texture: fn(f64, f64) -> f32,
+        slope: f64,
+    ) -> (Vec<f32>, Vec<f32>) {
         let mut grey = vec![0.0f32; W * H];
+        let mut depth = vec![0.0f32; W * H];
         let centre = prev_from_cur.translation.vector;
         for y in 0..H {
             for x in 0..W {
                 let ray = Vector3::new((x as f64 - K.cx_px) / K.fx_px, (y as f64 - K.cy_px) / K.fy_px, 1.0);
                 let d = prev_from_cur.rotation * ray;
-                let s = (PLANE_Z_M - centre.z) / d.z;
+                // the half Y ≥ 0 (sign 1) or Y < 0 (sign −1) the ray meets
+                let hit = |sign: f64| {
+                    let s = (PLANE_Z_M + sign * slope * centre.y - centre.z) / (d.z - sign * slope * d.y);
+                    let y = centre.y + d.y * s;
+                    (s > 0.0 && (y >= 0.0) == (sign > 0.0)).then_some(s)
+                };
+                let s = match (hit(1.0), hit(-1.0)) {
+                    (Some(a), Some(b)) => a.min(b),
+                    (a, b) => a.or(b).unwrap_or(PLANE_Z_M),
+                };
                 let p = centre + d * s;
                 grey[y * W + x] = texture(p.x, p.y);
+                depth[y * W + x] = s as f32;
             }
         }
-        grey.iter().chain(&grey).chain(&grey).copied().collect()
+        (grey.iter().chain(&grey).chain(&grey).copied().collect(), depth)
+    }
+
+    /// Every `n`-th pixel of a depth map, the others without a sample, plus a relative error
+    /// of `noise` × a fixed pseudo-random value in [−1, 1].
+    fn sampled(depth: &[f32], n: usize, noise: f32) -> Vec<f32> {
+        let mut state = 0x2545_f491_u32;
+        depth
+            .iter()
+            .enumerate()
+            .map(|(i, &z)| {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                let e = (state as f32 / u32::MAX as f32) * 2.0 - 1.0;
+                if i % n == 0 {
+                    z * (1.0 + noise * e)
+                } else {
+                    0.0
+                }
+            })
+            .collect()
     }
 
     fn aligner_with_previous(previous: &[f32], depth_m: f32) -> DirectAligner {
@@ -1004,9 +1136,6 @@ mod tests {
     fn the_prior_holds_the_motion_the_image_cannot_see() {
         // vertical stripes: a vertical shift changes no pixel, so the image fixes the
         // sideways motion and the prior the vertical one
-        fn stripes(x: f64, _y: f64) -> f32 {
-            (0.5 * (9.0 * x).sin() + 0.3 * (23.0 * x + 1.0).cos()) as f32
-        }
         let truth = Isometry3::from_parts(Translation3::new(0.02, 0.0, 0.0), rotation_xyz(0.0, 0.0, 0.0));
         let prior = Isometry3::from_parts(Translation3::new(0.0, 0.01, 0.0), rotation_xyz(0.0, 0.0, 0.0));
         let mut a = aligner_with_previous(&render_textured(&Isometry3::identity(), stripes), PLANE_Z_M as f32);
@@ -1015,6 +1144,107 @@ mod tests {
         let t = got.translation.vector;
         assert!(q.refined, "{q:?}");
         assert!((t.x - 0.02).abs() < 0.002 && (t.y - 0.01).abs() < 0.001, "got {t:?}, {q:?}");
+    }
+
+    /// Vertical stripes (on the valley: its depth shows what they do not).
+    fn stripes(x: f64, _y: f64) -> f32 {
+        (0.5 * (9.0 * x).sin() + 0.3 * (23.0 * x + 1.0).cos()) as f32
+    }
+
+    const SLOPE: f64 = 0.5;
+
+    fn set_samples(a: &mut DirectAligner, plane: &[f32]) {
+        let depth = SparseDepth::packed_f32(plane, W as u32, H as u32);
+        a.set_current_samples(&depth, &K, depth.census().0 as usize);
+    }
+
+    /// An aligner holding the valley from the first camera and, from `truth`, the
+    /// current image and (with `samples`, every third pixel, relative error `noise`) its depth.
+    fn slanted_pair(truth: &Isometry3<f64>, samples: bool, noise: f32) -> DirectAligner {
+        let (previous, previous_depth) = render_slanted(&Isometry3::identity(), stripes, SLOPE);
+        let mut a = DirectAligner::new(W, H);
+        a.set_current_image(&previous);
+        a.set_current_depth(&previous_depth, W, H);
+        a.commit();
+        let (current, current_depth) = render_slanted(truth, stripes, SLOPE);
+        a.set_current_image(&current);
+        if samples {
+            let plane = sampled(&current_depth, 3, noise);
+            set_samples(&mut a, &plane);
+        }
+        a
+    }
+
+    #[test]
+    fn the_depth_term_steadies_a_noisy_image() {
+        // grey noise of ±0.5 (a quarter of black to white) on the current image
+        let truth = Isometry3::from_parts(Translation3::new(0.02, 0.015, 0.01), rotation_xyz(0.01, 0.0, 0.0));
+        let run = |samples: bool| {
+            let mut a = slanted_pair(&truth, samples, 0.0);
+            let noise = sampled(&vec![1.0; W * H], 1, 1.0);
+            if let Some(first) = a.levels.first_mut() {
+                for (v, e) in first.current.iter_mut().zip(&noise) {
+                    *v += 0.5 * (e - 1.0);
+                }
+            }
+            a.finish_current_pyramid();
+            a.align(&K, &Isometry3::identity(), None)
+        };
+        let ((image_only, q0), (with_depth, q1)) = (run(false), run(true));
+        assert!(q0.refined && q0.depth_samples == 0, "{q0:?}");
+        assert!(q1.refined && q1.depth_samples > 1000, "{q1:?}");
+        let ((t0, r0), (t1, r1)) = (errors(&image_only, &truth), errors(&with_depth, &truth));
+        assert!(t1 < 0.0015 && r1 < 0.02, "with the depth term: {t1} m, {r1}°");
+        assert!(t0 > 3.0 * t1 && r0 > 3.0 * r1, "the image alone {t0} m, {r0}° against {t1} m, {r1}°");
+    }
+
+    #[test]
+    fn noisy_samples_leave_the_image_alone() {
+        let truth = Isometry3::from_parts(Translation3::new(0.02, 0.015, 0.0), rotation_xyz(0.0, 0.0, 0.0));
+        let (image_only, _) = slanted_pair(&truth, false, 0.0).align(&K, &Isometry3::identity(), None);
+        let (noisy, q) = slanted_pair(&truth, true, 0.5).align(&K, &Isometry3::identity(), None);
+        assert_eq!(q.depth_samples, 0, "{q:?}");
+        assert_eq!(noisy, image_only);
+    }
+
+    #[test]
+    fn the_depth_terms_gradient_is_the_cost_s() {
+        // the term's g against central differences of its Huber cost near the truth (the
+        // weights are the cost's derivative over the residual, so g is the gradient)
+        let truth = Isometry3::from_parts(Translation3::new(0.003, -0.002, 0.004), rotation_xyz(0.002, -0.001, 0.003));
+        let mut a = slanted_pair(&truth, true, 0.0);
+        // samples well inside the image only: one that leaves it changes the cost by a step
+        let (_, depth) = render_slanted(&truth, stripes, SLOPE);
+        let mut inner = sampled(&depth, 3, 0.0);
+        for (i, z) in inner.iter_mut().enumerate() {
+            let (x, y) = (i % W, i / W);
+            if !(12..W - 12).contains(&x) || !(12..H - 12).contains(&y) {
+                *z = 0.0;
+            }
+        }
+        set_samples(&mut a, &inner);
+        a.prepare_depth();
+        let fit = a.depth_fit(1, &K).expect("samples");
+        let (level, k) = (fit.level, fit.k);
+        let at = truth.inverse()
+            * Isometry3::from_parts(Translation3::new(0.0005, 0.0003, -0.0004), rotation_xyz(0.0002, 0.0, -0.0001));
+        let n = depth_normal(&fit, &at, true).expect("samples land on depth");
+        assert!(n.warped > 500, "{} samples", n.warped);
+        let eps = 2e-4;
+        for i in 0..6 {
+            let mut step = Vector6::zeros();
+            step[i] = eps;
+            let cost = |s: &Vector6<f64>| {
+                let moved = at * exp_se3(s).inverse();
+                depth_term::accumulate(fit.samples, &level.depth, level.width, level.height, &k, &moved, false).cost
+            };
+            let numeric = (cost(&step) - cost(&-step)) / (2.0 * eps);
+            let analytic = -n.g[i];
+            assert!(
+                (numeric - analytic).abs() <= 0.05 * analytic.abs().max(1e-3),
+                "component {i}: {numeric} against {analytic}"
+            );
+        }
     }
 
     #[test]
