@@ -12,8 +12,8 @@
 //!   σ = 0.5·D) weigh almost nothing and accurate ones (LiDAR, ToF, a clean 7 %) hold the fit.
 //!   A frame where fewer than [`MIN_INLIER_SHARE`] of the samples fit within [`HUBER`]
 //!   after the coarsest level's fit runs without the term: it would cost time and add nothing.
-//! - **Bounded**: at most [`MAX_POINTS`] samples a level, taken at a fixed stride, so a dense
-//!   depth map costs what a sparse one does.
+//! - **Bounded**: at most [`MAX_POINTS`] samples, taken at a fixed stride, so a dense depth
+//!   map costs what a sparse one does.
 //!
 //! The samples are the frame's own, at the sensor's resolution; the previous depth they are
 //! fitted to is the image term's at the coarse levels and, at the finest, the second level's

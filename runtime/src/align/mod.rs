@@ -14,10 +14,13 @@
 //! - **Motion prior**: with a constant-velocity prior, its departure from the estimate is a
 //!   term of the cost (Kerl et al. 2013), weighed against the photometric term by the
 //!   residual variance, so what the image cannot fix comes from the last motion.
+//! - **Depth term** ([`depth_term`]): where the current frame's own depth samples fit the
+//!   coarse answer, they join the finer levels, compared with the previous frame's depth
+//!   where they land; each term's equations are weighed by its residual variance.
 //! - **Answer**: the refined pose, unless it warps too few pixels or ends with a higher cost
-//!   (the prior's term included) than its start on the finest level; then the start is
-//!   kept. Either way a quality figure (cost, inlier share, warped share, iterations) comes
-//!   with it.
+//!   (the prior's and the depth term's included) than its start on the finest level; then
+//!   the start is kept. Either way a quality figure (cost, inlier share, warped share,
+//!   iterations, depth samples fitted) comes with it.
 //!
 //! Everything runs at the depth graph's input resolution and three halvings of it, on the
 //! grey of the RGB the depth graph already got. Every buffer is made once at engine build; a
