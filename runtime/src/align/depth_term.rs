@@ -281,34 +281,12 @@ fn accumulate_lanes(
                 jac[4][l] = y2 * g0 - y0 * g2;
                 jac[5][l] = y0 * g1 - y1 * g0;
             }
-            let mut slot = 0;
-            for a in 0..6 {
-                let mut wa = [0.0f32; LANES];
-                for l in 0..LANES {
-                    wa[l] = jac[a][l] * weight[l];
-                    sums.g[a][l] -= wa[l] * res[l];
-                }
-                for jb in jac.iter().take(a + 1) {
-                    if let Some(hs) = sums.h.get_mut(slot) {
-                        for l in 0..LANES {
-                            hs[l] += wa[l] * jb[l];
-                        }
-                    }
-                    slot += 1;
-                }
-            }
+            // g = −Σ w·J·r: the block's sums taken with the residual's sign turned
+            sums.add_block(&jac, &weight, &res.map(|r| -r));
         }
-        sums.blocks += 1;
-        if sums.blocks == super::BLOCKS_PER_FLUSH {
-            sums.flush_into(&mut out);
-        }
+        sums.end_block(&mut out);
     }
-    sums.flush_into(&mut out);
-    (out.warped, out.inliers) = (warped, inliers);
-    if normal {
-        out.h.fill_upper_triangle_with_lower_triangle();
-    }
-    out
+    sums.finish(out, warped, inliers, normal)
 }
 
 /// Residual variance of a fit from its mean Huber cost, floored ([`MIN_VARIANCE`]).

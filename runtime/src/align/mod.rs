@@ -762,6 +762,48 @@ impl LaneSums {
         out.cost += lanes(&self.cost);
         *self = Self::ZERO;
     }
+
+    /// Adds one block's JᵀWJ (lower triangle) and JᵀW·`res` (the image's and the depth term's
+    /// loops; inlined into each, so into their AVX2 builds).
+    #[inline(always)]
+    #[allow(clippy::indexing_slicing)] // lane indices run over 0..LANES of [_; LANES] arrays, `a` over 0..6 of [_; 6]
+    fn add_block(&mut self, jac: &[[f32; LANES]; 6], weight: &[f32; LANES], res: &[f32; LANES]) {
+        let mut slot = 0;
+        for a in 0..6 {
+            let mut wa = [0.0f32; LANES];
+            for l in 0..LANES {
+                wa[l] = jac[a][l] * weight[l];
+                self.g[a][l] += wa[l] * res[l];
+            }
+            for jb in jac.iter().take(a + 1) {
+                if let Some(hs) = self.h.get_mut(slot) {
+                    for l in 0..LANES {
+                        hs[l] += wa[l] * jb[l];
+                    }
+                }
+                slot += 1;
+            }
+        }
+    }
+
+    /// Ends a block: every [`BLOCKS_PER_FLUSH`] blocks the f32 sums join `out`.
+    #[inline(always)]
+    fn end_block(&mut self, out: &mut Normal) {
+        self.blocks += 1;
+        if self.blocks == BLOCKS_PER_FLUSH {
+            self.flush_into(out);
+        }
+    }
+
+    /// The last sums joined to `out`, with the counts; `normal`: the upper triangle of H filled.
+    fn finish(mut self, mut out: Normal, warped: usize, inliers: usize, normal: bool) -> Normal {
+        self.flush_into(&mut out);
+        (out.warped, out.inliers) = (warped, inliers);
+        if normal {
+            out.h.fill_upper_triangle_with_lower_triangle();
+        }
+        out
+    }
 }
 
 /// Warps every reference pixel with `cur_from_prev`; sums the Huber cost and, when
@@ -863,34 +905,11 @@ fn accumulate_lanes(level: &Level, k: &[f32; 4], cur_from_prev: &Isometry3<f64>,
             warped += usize::from(inside[l] > 0.0);
         }
         if normal {
-            let mut slot = 0;
-            for a in 0..6 {
-                let mut wa = [0.0f32; LANES];
-                for l in 0..LANES {
-                    wa[l] = jac[a][l] * weight[l];
-                    sums.g[a][l] += wa[l] * res[l];
-                }
-                for jb in jac.iter().take(a + 1) {
-                    if let Some(hs) = sums.h.get_mut(slot) {
-                        for l in 0..LANES {
-                            hs[l] += wa[l] * jb[l];
-                        }
-                    }
-                    slot += 1;
-                }
-            }
+            sums.add_block(&jac, &weight, &res);
         }
-        sums.blocks += 1;
-        if sums.blocks == BLOCKS_PER_FLUSH {
-            sums.flush_into(&mut out);
-        }
+        sums.end_block(&mut out);
     }
-    sums.flush_into(&mut out);
-    (out.warped, out.inliers) = (warped, inliers);
-    if normal {
-        out.h.fill_upper_triangle_with_lower_triangle();
-    }
-    out
+    sums.finish(out, warped, inliers, normal)
 }
 
 /// The first-order exponential of a motion [v, ω]: rotation by ω, then translation by v
