@@ -139,26 +139,31 @@ fn depth_row(depth: &SparseDepth<'_>, y: usize, mut each: impl FnMut(usize, f32)
     Some(())
 }
 
-/// The term's equations at `cur_from_prev`: the samples against `reference` (the previous
-/// frame's depth at this level, `w`×`h`, 0 = none). `warped` counts the samples that landed
+/// The previous frame's depth a level of the term fits to (m, 0 = none), its size and the
+/// intrinsics at that size.
+pub(super) struct Reference<'a> {
+    pub(super) depth: &'a [f32],
+    pub(super) width: usize,
+    pub(super) height: usize,
+    pub(super) k: [f32; 4],
+}
+
+/// The term's equations at `cur_from_prev`: the samples against `reference`. `warped` counts the samples that landed
 /// on valid depth, `inliers` those within [`HUBER`]. Signs: the step δ of the image's
 /// equations moves a point of the previous camera by `Y + ω×Y + v`; this term's residual
 /// grows by `J·δ`, so its `g` is `−Σ w·J·r` and both solve `(H_img + H_depth) δ = g_img + g_depth`.
 pub(super) fn accumulate(
     samples: &Samples,
-    reference: &[f32],
-    w: usize,
-    h: usize,
-    k: &[f32; 4],
+    at: &Reference<'_>,
     cur_from_prev: &Isometry3<f64>,
     normal: bool,
 ) -> Normal {
     #[cfg(target_arch = "x86_64")]
     if avx2_available() {
         // SAFETY: only where the CPU reports AVX2 (`avx2_available`).
-        return unsafe { accumulate_avx2(samples, reference, w, h, k, cur_from_prev, normal) };
+        return unsafe { accumulate_avx2(samples, at, cur_from_prev, normal) };
     }
-    accumulate_lanes(samples, reference, w, h, k, cur_from_prev, normal)
+    accumulate_lanes(samples, at, cur_from_prev, normal)
 }
 
 /// [`accumulate_lanes`] compiled for AVX2 (no FMA: the SSE2 build's values).
@@ -166,29 +171,19 @@ pub(super) fn accumulate(
 #[target_feature(enable = "avx2")]
 unsafe fn accumulate_avx2(
     samples: &Samples,
-    reference: &[f32],
-    w: usize,
-    h: usize,
-    k: &[f32; 4],
+    at: &Reference<'_>,
     cur_from_prev: &Isometry3<f64>,
     normal: bool,
 ) -> Normal {
-    accumulate_lanes(samples, reference, w, h, k, cur_from_prev, normal)
+    accumulate_lanes(samples, at, cur_from_prev, normal)
 }
 
 /// Eight samples at a time with no branch per sample, as the image's warp (its module doc).
 #[inline(always)]
 #[allow(clippy::indexing_slicing)] // lane indices run over 0..LANES of [_; LANES] arrays; corner indices are clamped into `reference`
-fn accumulate_lanes(
-    samples: &Samples,
-    reference: &[f32],
-    w: usize,
-    h: usize,
-    k: &[f32; 4],
-    cur_from_prev: &Isometry3<f64>,
-    normal: bool,
-) -> Normal {
-    let [fx, fy, cx, cy] = *k;
+fn accumulate_lanes(samples: &Samples, at: &Reference<'_>, cur_from_prev: &Isometry3<f64>, normal: bool) -> Normal {
+    let (reference, w, h) = (at.depth, at.width, at.height);
+    let [fx, fy, cx, cy] = at.k;
     let prev_from_cur = cur_from_prev.inverse();
     let r = prev_from_cur.rotation.to_rotation_matrix().matrix().map(|v| v as f32);
     let t = prev_from_cur.translation.vector.map(|v| v as f32);

@@ -270,7 +270,14 @@ impl DirectAligner {
             return None;
         }
         let r = l.max(1).min(self.levels.len().saturating_sub(1));
-        Some(DepthFit { samples: &self.samples, level: self.levels.get(r)?, k: level_intrinsics(k, r) })
+        let level = self.levels.get(r)?;
+        let reference = depth_term::Reference {
+            depth: &level.depth,
+            width: level.width,
+            height: level.height,
+            k: level_intrinsics(k, r),
+        };
+        Some(DepthFit { samples: &self.samples, reference })
     }
 
     /// The reference depth of every level from the previous frame's depth: a median at the
@@ -456,14 +463,12 @@ fn gauss_newton(
 /// depth, with that level's intrinsics.
 struct DepthFit<'a> {
     samples: &'a depth_term::Samples,
-    level: &'a Level,
-    k: [f32; 4],
+    reference: depth_term::Reference<'a>,
 }
 
 /// The depth term's equations (`None` where too few samples land on depth).
 fn depth_normal(fit: &DepthFit<'_>, cur_from_prev: &Isometry3<f64>, normal: bool) -> Option<Normal> {
-    let level = fit.level;
-    let d = depth_term::accumulate(fit.samples, &level.depth, level.width, level.height, &fit.k, cur_from_prev, normal);
+    let d = depth_term::accumulate(fit.samples, &fit.reference, cur_from_prev, normal);
     (d.warped >= depth_term::MIN_POINTS).then_some(d)
 }
 
@@ -1247,7 +1252,6 @@ mod tests {
         set_samples(&mut a, &inner);
         a.prepare_depth();
         let fit = a.depth_fit(1, &K).expect("samples");
-        let (level, k) = (fit.level, fit.k);
         let at = truth.inverse()
             * Isometry3::from_parts(Translation3::new(0.0005, 0.0003, -0.0004), rotation_xyz(0.0002, 0.0, -0.0001));
         let n = depth_normal(&fit, &at, true).expect("samples land on depth");
@@ -1258,7 +1262,7 @@ mod tests {
             step[i] = eps;
             let cost = |s: &Vector6<f64>| {
                 let moved = at * exp_se3(s).inverse();
-                depth_term::accumulate(fit.samples, &level.depth, level.width, level.height, &k, &moved, false).cost
+                depth_term::accumulate(fit.samples, &fit.reference, &moved, false).cost
             };
             let numeric = (cost(&step) - cost(&-step)) / (2.0 * eps);
             let analytic = -n.g[i];
