@@ -46,9 +46,8 @@ pub(super) const MIN_POINTS: usize = 32;
 /// term: 5.12, 2.76 (0.81), 0.59–1.58. With [`MAX_POINTS`] halved, 2 gives 5.00, 2.01 (0.89)
 /// and 0.37–1.42.
 pub(super) const WEIGHT: f64 = 2.0;
-/// At most this many samples (a stride over them when there are more): 6144 cost the
-/// refinement about 3 ms more per frame than the paper protocol's frames without the term
-/// (`latency --sensor clean`), half as many about half that, for the small loss above.
+/// At most this many samples (a stride over them when there are more): half the term's
+/// work of 6144 for the small loss above (its cost: docs/latency.md, "The depth term").
 pub(super) const MAX_POINTS: usize = 3072;
 /// A landing pixel whose four depth neighbours differ by more than this share of the nearest
 /// sits on a depth edge: its gradient says nothing about the surface, so it weighs 0.
