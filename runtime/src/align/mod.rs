@@ -14,7 +14,7 @@
 //! - **Motion prior**: with a constant-velocity prior, its departure from the estimate is a
 //!   term of the cost (Kerl et al. 2013), weighed against the photometric term by the
 //!   residual variance, so what the image cannot fix comes from the last motion.
-//! - **Depth term** ([`depth_term`]): where the current frame's own depth samples fit the
+//! - **Depth term** (`depth_term.rs`): where the current frame's own depth samples fit the
 //!   coarse answer, they join the finer levels, compared with the previous frame's depth
 //!   where they land; each term's equations are weighed by its residual variance.
 //! - **Answer**: the refined pose, unless it warps too few pixels or ends with a higher cost
